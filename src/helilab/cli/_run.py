@@ -1,0 +1,54 @@
+"""``helilab scenarios`` and ``helilab run``."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from helilab import scenarios as registry
+from helilab.cli import app
+
+console = Console()
+
+
+@app.command("scenarios")
+def scenarios_cmd() -> None:
+    """List the scenarios with one-line descriptions."""
+    table = Table("scenario", "description", "options")
+    for name, sc in registry.all_scenarios().items():
+        table.add_row(name, sc.description, ", ".join(sorted(sc.options | {"duration"})))
+    console.print(table)
+
+
+@app.command("run")
+def run_cmd(
+    scenario: str = typer.Argument(..., help="Scenario name (see `helilab scenarios`)."),
+    out: Path = typer.Option(None, "--out", help="Output folder (default runs/SCENARIO)."),
+    duration: float = typer.Option(None, "--duration", help="Simulated time [s]."),
+    json_out: bool = typer.Option(False, "--json", help="Print metrics.json to stdout."),
+    plant: Path = typer.Option(None, "--plant", help="Plant parameters (params.json)."),
+    controller_model: Path = typer.Option(
+        None, "--controller-model", help="Model parameters the controller uses (params.json)."),
+    seed: int = typer.Option(None, "--seed", help="Seed of every random draw."),
+    mismatch: float = typer.Option(
+        None, "--mismatch", help="Relative plant/controller parameter mismatch."),
+    noise: bool = typer.Option(None, "--noise/--no-noise", help="Measurement noise on/off."),
+    no_figures: bool = typer.Option(False, "--no-figures", help="Skip the figures."),
+) -> None:
+    """Run a closed-loop scenario and write its artefacts."""
+    sc = registry.get(scenario)
+    if duration is not None and not duration > 0:
+        raise typer.BadParameter("--duration must be > 0", param_hint="--duration")
+    t0 = time.perf_counter()
+    result = registry.run(sc.name, duration=duration, plant=plant,
+                          controller_model=controller_model, seed=seed, mismatch=mismatch,
+                          noise=noise)
+    out_dir = result.write(out or Path("runs") / sc.name, figures=not no_figures)
+    if json_out:
+        print(registry.metrics_json(result.metrics))
+    else:
+        console.print(f"{sc.name}: wrote {out_dir} in {time.perf_counter() - t0:.2f} s")

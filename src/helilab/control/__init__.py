@@ -1,0 +1,1 @@
+"""helilab.control."""

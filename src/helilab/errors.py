@@ -1,0 +1,65 @@
+"""Exception hierarchy of helilab.
+
+Every error raised on purpose by helilab derives from :class:`HelilabError` and from the
+matching builtin, so ``except ValueError`` keeps working for callers that do not know
+helilab. The CLI turns any :class:`HelilabError` into a one-line message and exit code 2.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+
+import numpy as np
+
+
+class HelilabError(Exception):
+    """Base class of all deliberate helilab errors."""
+
+
+class ParameterError(HelilabError, ValueError):
+    """A parameter value is missing, not finite or outside its physical domain."""
+
+
+class DataError(HelilabError, ValueError):
+    """Experiment data do not follow the documented contract."""
+
+
+class ConfigurationError(HelilabError, ValueError):
+    """Options that cannot work together, or an option that a scenario does not accept."""
+
+
+class UnknownNameError(HelilabError, KeyError):
+    """A registry lookup (scenario, parameter set, method) failed."""
+
+    def __init__(self, kind: str, name: str, known: Iterable[str]) -> None:
+        known = sorted(known)
+        hint = difflib.get_close_matches(name, known, n=1)
+        msg = f"unknown {kind} {name!r}; known: {', '.join(known)}"
+        if hint:
+            msg += f" (did you mean {hint[0]!r}?)"
+        super().__init__(msg)
+        self.name = name
+        self.known = known
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0])
+
+
+class SimulationDiverged(HelilabError, RuntimeError):
+    """The state of a simulation became non-finite or left a hard envelope."""
+
+    def __init__(self, t: float, state: np.ndarray, names: Iterable[str] | None = None,
+                 reason: str = "non-finite state") -> None:
+        state = np.asarray(state, dtype=float)
+        if names is None:
+            body = np.array2string(state, precision=6)
+        else:
+            body = ", ".join(f"{n}={v:.6g}" for n, v in zip(names, state, strict=False))
+        super().__init__(f"simulation diverged at t = {t:.6f} s ({reason}): {body}")
+        self.t = t
+        self.state = state
+
+
+class HardwareError(HelilabError, OSError):
+    """A board or serial link misbehaved (no answer, bad port, protocol violation)."""

@@ -1,0 +1,271 @@
+"""Python driver of the compiled sampled-data loop.
+
+:func:`simulate` runs a :class:`Loop` (the compiled parts plus their parameter vectors)
+with the plant integrated at a fixed step and the controller called every
+``control_period``, its output held in between (zero-order hold). A controller written in
+Python is supported too: the compiled kernel then advances the plant between two calls.
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+
+from helilab.errors import ConfigurationError, SimulationDiverged
+from helilab.sim.kernel import LoopSpec, compile_loop
+
+_METHODS = {"rk4": 0, "rk3": 1}
+_EST = {"none": 0, "continuous": 1, "discrete": 2}
+
+#: Signature of a Python controller: ``(t, xh, r, cs) -> (u, aux)``; ``cs`` may be mutated.
+PyController = Callable[[float, np.ndarray, np.ndarray, np.ndarray],
+                        tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """Fixed-step sampled-data settings.
+
+    Attributes
+    ----------
+    dt : float
+        Plant integration step [s].
+    method : {"rk4", "rk3"}
+        Classic RK4, or Bogacki-Shampine RK3 (Simulink ``ode3``).
+    control_period : float
+        Controller period [s]; an integer multiple of ``dt``.
+    first_control : float or None
+        Time of the first controller call [s]; ``None`` means ``control_period`` (no call at
+        t = 0, as a rising-edge trigger); the command is zero before it.
+    log_every : int
+        Keep every ``log_every``-th plant step (1 = all).
+    throw : bool
+        Raise :class:`~helilab.errors.SimulationDiverged` on a non-finite state (else the
+        result is truncated and ``status`` says why).
+    """
+
+    dt: float = 1e-3
+    method: Literal["rk4", "rk3"] = "rk4"
+    control_period: float = 0.01
+    first_control: float | None = None
+    log_every: int = 1
+    throw: bool = True
+
+    def __post_init__(self) -> None:
+        if not self.dt > 0:
+            raise ConfigurationError(f"dt must be > 0, got {self.dt}")
+        if self.method not in _METHODS:
+            raise ConfigurationError(f"method must be one of {sorted(_METHODS)}, got {self.method!r}")
+        ratio = self.control_period / self.dt
+        if not self.control_period > 0 or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ConfigurationError(
+                f"control_period {self.control_period} must be a positive multiple of dt {self.dt}")
+        if self.log_every < 1:
+            raise ConfigurationError(f"log_every must be >= 1, got {self.log_every}")
+
+    @property
+    def ctrl_every(self) -> int:
+        """Controller period in plant steps."""
+        return int(round(self.control_period / self.dt))
+
+    @property
+    def ctrl_first(self) -> int:
+        """Plant step of the first controller call."""
+        first = self.control_period if self.first_control is None else self.first_control
+        return int(round(first / self.dt))
+
+
+@dataclass
+class Loop:
+    """A closed loop ready to simulate: compiled parts and their parameter vectors.
+
+    Dimensions: ``nu`` commands, ``ny`` measurements, ``nr`` references, ``naux`` extra
+    controller outputs. ``estimate_size`` is the length of the vector the controller reads
+    (the estimate, or the measurement when there is no estimator); ``estimator_state`` is
+    the initial state of a discrete estimator.
+    """
+
+    spec: LoopSpec
+    plant_params: np.ndarray
+    sensor_params: np.ndarray
+    controller_params: np.ndarray
+    reference_params: np.ndarray
+    actuator_params: np.ndarray
+    nu: int
+    ny: int
+    nr: int
+    estimate_size: int
+    estimator_params: np.ndarray = field(default_factory=lambda: np.zeros(1))
+    estimator_state: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    controller_state: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    naux: int = 0
+    state_names: tuple[str, ...] = ()
+    python_controller: PyController | None = None
+
+
+@dataclass
+class SimResult:
+    """Time-major arrays of one simulation (row k is time ``t[k]``)."""
+
+    t: np.ndarray
+    x: np.ndarray
+    xh: np.ndarray
+    r: np.ndarray
+    u_cmd: np.ndarray
+    u_sat: np.ndarray
+    u_act: np.ndarray
+    aux: np.ndarray
+    status: str
+    message: str
+    wall_time_s: float
+    state_names: tuple[str, ...] = ()
+
+    def to_pandas(self, prefix: dict[str, list[str]] | None = None) -> pd.DataFrame:
+        """DataFrame with ``t`` and generic column names (``x0``, ``xh0``, ``u_cmd0``, ...).
+
+        ``prefix`` maps an array name to explicit column names.
+        """
+        prefix = prefix or {}
+        cols: dict[str, np.ndarray] = {"t": self.t}
+        for name in ("x", "xh", "r", "u_cmd", "u_sat", "u_act", "aux"):
+            arr = getattr(self, name)
+            names = prefix.get(name) or [f"{name}{i}" for i in range(arr.shape[1])]
+            for i, col in enumerate(names):
+                cols[col] = arr[:, i]
+        return pd.DataFrame(cols)
+
+
+def _part(ref: str) -> Callable:
+    module, name = ref.split(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def _f64(a: np.ndarray, name: str) -> np.ndarray:
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    if a.ndim != 1:
+        raise ConfigurationError(f"{name} must be a 1-D vector, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ConfigurationError(f"{name} contains non-finite values: {a}")
+    return a
+
+
+def simulate(loop: Loop, duration: float, x0: np.ndarray, xh0: np.ndarray | None = None, *,
+             options: SimOptions = SimOptions(), noise: np.ndarray | None = None) -> SimResult:
+    """Simulate a closed loop from ``t = 0`` to ``duration``.
+
+    Parameters
+    ----------
+    loop : Loop
+        Parts and parameters.
+    duration : float
+        End time [s] (rounded to a whole number of steps).
+    x0 : array (nx,)
+        Initial plant state.
+    xh0 : array (estimate_size,), optional
+        Initial estimate (zeros by default).
+    options : SimOptions
+        Step, integrator, rates, logging.
+    noise : array (n_steps + 1, ny), optional
+        Measurement noise per plant step (drawn by the caller from a seeded Generator).
+
+    Returns
+    -------
+    SimResult
+    """
+    if not duration > 0:
+        raise ConfigurationError(f"duration must be > 0, got {duration}")
+    n_steps = int(round(duration / options.dt))
+    x = _f64(x0, "x0").copy()
+    xh = np.zeros(loop.estimate_size) if xh0 is None else _f64(xh0, "xh0").copy()
+    if xh.size != loop.estimate_size:
+        raise ConfigurationError(f"xh0 has {xh.size} entries, the loop needs {loop.estimate_size}")
+    if noise is None:
+        noise = np.zeros((1, loop.ny))
+    noise = np.ascontiguousarray(noise, dtype=np.float64)
+    if noise.ndim != 2 or noise.shape[1] != loop.ny or not np.all(np.isfinite(noise)):
+        raise ConfigurationError(f"noise must be a finite (n, {loop.ny}) array, got {noise.shape}")
+    kern = compile_loop(loop.spec)
+    n_log = n_steps // options.log_every + 1
+    logs = {
+        "t": np.zeros(n_log), "x": np.zeros((n_log, x.size)), "xh": np.zeros((n_log, xh.size)),
+        "r": np.zeros((n_log, loop.nr)), "u_cmd": np.zeros((n_log, loop.nu)),
+        "u_sat": np.zeros((n_log, loop.nu)), "u_act": np.zeros((n_log, loop.nu)),
+        "aux": np.zeros((n_log, loop.naux)),
+    }
+    work = {"u_cmd": np.zeros(loop.nu), "u_sat": np.zeros(loop.nu), "u_act": np.zeros(loop.nu),
+            "aux": np.zeros(loop.naux), "r": np.zeros(loop.nr)}
+    vecs = dict(
+        w_est=np.array(loop.estimator_state, dtype=np.float64),
+        cs=np.array(loop.controller_state, dtype=np.float64),
+        pp=_f64(loop.plant_params, "plant_params"), ps=_f64(loop.sensor_params, "sensor_params"),
+        pe=_f64(loop.estimator_params, "estimator_params"),
+        pc=_f64(loop.controller_params, "controller_params"),
+        pr=_f64(loop.reference_params, "reference_params"),
+        pa=_f64(loop.actuator_params, "actuator_params"))
+    est_kind = _EST[loop.spec.estimator]
+    method = _METHODS[options.method]
+
+    def advance(n0: int, steps: int, controlled: bool) -> int:
+        return kern.run(x, xh, vecs["w_est"], vecs["cs"], vecs["pp"], vecs["ps"], vecs["pe"],
+                        vecs["pc"], vecs["pr"], vecs["pa"], noise, options.dt, n0, steps,
+                        options.ctrl_every, options.ctrl_first, est_kind, method, loop.ny,
+                        options.log_every, work["u_cmd"], work["u_sat"], work["u_act"],
+                        work["aux"], work["r"], logs["t"], logs["x"], logs["xh"], logs["r"],
+                        logs["u_cmd"], logs["u_sat"], logs["u_act"], logs["aux"], controlled)
+
+    t0 = time.perf_counter()
+    if loop.python_controller is None:
+        bad = advance(0, n_steps, True)
+    else:
+        bad = _run_python_controller(loop, options, n_steps, x, xh, noise, vecs, work, advance)
+    wall = time.perf_counter() - t0
+    status, message, n_keep = "ok", "", n_log
+    if bad >= 0:
+        t_bad = bad * options.dt
+        state = np.concatenate([x, xh])
+        if options.throw:
+            names = loop.state_names + tuple(f"xh{i}" for i in range(xh.size))
+            raise SimulationDiverged(t_bad, state, names if loop.state_names else None)
+        status = "diverged"
+        message = f"non-finite state at t = {t_bad:.6f} s"
+        n_keep = max(0, (bad - 1) // options.log_every + 1)
+    return SimResult(**{k: v[:n_keep] for k, v in logs.items()}, status=status, message=message,
+                     wall_time_s=wall, state_names=loop.state_names)
+
+
+def _run_python_controller(loop, options, n_steps, x, xh, noise, vecs, work, advance) -> int:
+    """Drive the kernel in chunks between the calls of a Python controller."""
+    sensor, reference = _part(loop.spec.sensor), _part(loop.spec.reference)
+    actuator, est_update = _part(loop.spec.actuator), _part(loop.spec.estimator_update)
+    y = np.zeros(loop.ny)
+    ticks = list(range(options.ctrl_first, n_steps + 1, options.ctrl_every))
+    bounds = [0, *[k for k in ticks if k > 0], n_steps]
+    for n0, n1 in zip(bounds[:-1], bounds[1:], strict=False):
+        if n0 in ticks or (n0 == 0 and options.ctrl_first == 0):
+            t = n0 * options.dt
+            nrow = noise[min(n0, noise.shape[0] - 1)]
+            reference(t, vecs["pr"], work["r"])
+            if loop.spec.estimator != "continuous":
+                sensor(t, x, nrow, vecs["ps"], y)
+                if loop.spec.estimator == "discrete":
+                    est_update(t, vecs["w_est"], y, work["u_act"], vecs["pe"], xh)
+                else:
+                    xh[:] = y[: xh.size]
+            u, aux = loop.python_controller(t, xh.copy(), work["r"].copy(), vecs["cs"])
+            u = np.asarray(u, dtype=float)
+            if u.shape != (loop.nu,) or not np.all(np.isfinite(u)):
+                raise ConfigurationError(
+                    f"Python controller must return {loop.nu} finite commands, got {u!r}")
+            work["u_cmd"][:] = u
+            work["aux"][:] = np.asarray(aux, dtype=float).reshape(loop.naux)
+            actuator(work["u_cmd"], vecs["pa"], work["u_sat"], work["u_act"])
+        bad = advance(n0, n1 - n0, False)  # n1 == n0 only logs the final step
+        if bad >= 0:
+            return bad
+    return -1
