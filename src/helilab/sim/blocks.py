@@ -76,11 +76,11 @@ def saturating_gain(u_cmd, p, u_sat, u_act):
         u_act[i] = p[1 + 2 * nu + i] * v
 
 
-def pack_saturating_gain(lo, hi, gain) -> np.ndarray:
-    """Parameter vector of :func:`saturating_gain` (scalars broadcast over channels)."""
-    lo, hi, gain = np.broadcast_arrays(np.atleast_1d(lo).astype(float),
-                                       np.atleast_1d(hi).astype(float),
-                                       np.atleast_1d(gain).astype(float))
+def pack_saturating_gain(lo, hi, gain, n: int = 1) -> np.ndarray:
+    """Parameter vector of :func:`saturating_gain` for ``n`` channels (scalars broadcast)."""
+    shape = (n,)
+    lo, hi, gain = (np.broadcast_to(np.asarray(v, dtype=float), shape).copy()
+                    for v in (lo, hi, gain))
     if np.any(lo > hi):
         raise ConfigurationError(f"saturation lower limits {lo} exceed upper limits {hi}")
     return np.concatenate([[lo.size], lo, hi, gain]).astype(np.float64)

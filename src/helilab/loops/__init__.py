@@ -1,0 +1,1 @@
+"""Closed loops assembled from plants, sensors, estimators and controllers."""
