@@ -1,1 +1,12 @@
-"""helilab.hw."""
+"""Hardware: the 2-DOF workstation's acquisition system (docs/acquisition.md).
+
+* :mod:`helilab.hw.protocol`: the line protocol with the board (CRC-8, sequence numbers,
+  board timestamps);
+* :mod:`helilab.hw.link`: the pyserial client (timeouts, error counters);
+* :mod:`helilab.hw.acquire`: step tests with safety (motors to 0 V on every exit path);
+* :mod:`helilab.hw.recording`: CSV/XLSX files written as samples arrive;
+* :mod:`helilab.hw.calibration`: potentiometer ADC counts <-> angles;
+* :mod:`helilab.hw.boardsim`: the simulated board on a pseudo-terminal.
+
+Modules are imported on demand (the simulated board pulls in the compiled 2-DOF model).
+"""
