@@ -43,6 +43,13 @@ def fig6_setup(eps_deg: float) -> q3.Setup:
                     duration=85.0, method="rk4")
 
 
+def control_plant_setup() -> q3.Setup:
+    """The reference benchmark with the control model (5e) as the plant instead of the
+    multibody model: the controller's own model, so the two responses can be compared as
+    in Figs. 4-5 (the difference is the model mismatch the controller must tolerate)."""
+    return dataclasses.replace(reference_setup(), plant=control_params("reference-code"))
+
+
 def response_figure(df, title: str):
     """Writer of a Fig. 6-style figure: forces, lambda, epsilon, theta with references."""
 
@@ -91,6 +98,8 @@ def _scenario(name: str, setup_fn, description: str) -> Scenario:
 
 _scenario("quanser3dof-reference", reference_setup,
           "Quanser 3-DOF: the public Simulink benchmark reproduced exactly (45 s, ode3 at 1 ms)")
+_scenario("quanser3dof-control-plant", control_plant_setup,
+          "Quanser 3-DOF: the reference benchmark with the control model (5e) as the plant")
 for _eps in (8, 10, 13):
     _scenario(f"quanser3dof-fig6-eps{_eps}", lambda e=_eps: fig6_setup(e),
               f"Quanser 3-DOF: paper controller, travel steps -90/0/90 deg at eps_r = {_eps} deg")
