@@ -28,7 +28,8 @@ def step_changes(t: np.ndarray, ref: np.ndarray, tol: float = 1e-12) -> list[int
 
 
 def step_metrics(t: np.ndarray, y: np.ndarray, ref: np.ndarray, *, band: float = 0.02,
-                 check_after: float = 8.0) -> list[dict[str, float | bool | None]]:
+                 check_after: float = 8.0, dwell: float = 1.0
+                 ) -> list[dict[str, float | bool | None]]:
     """Overshoot and settling of each step of ``ref`` (segment until the next step).
 
     Returns one dict per step: ``t_step`` [s], ``from_deg``, ``to_deg``, ``overshoot_deg``
@@ -36,6 +37,9 @@ def step_metrics(t: np.ndarray, y: np.ndarray, ref: np.ndarray, *, band: float =
     ``settling_time_s`` (last exit from the ``band`` x |step| tube, ``None`` if the response
     has not settled by the end of the segment), ``settled`` and ``error_after_deg``
     (|error| at ``check_after`` s after the step, ``None`` if the segment is shorter).
+    A response counts as settled only when it stays in the tube for at least ``dwell`` [s]
+    before the segment ends: a record cut just after the response enters the tube (still
+    moving) says nothing about settling.
     """
     t, y, ref = (np.asarray(a, dtype=float) for a in (t, y, ref))
     idx = step_changes(t, ref)
@@ -50,7 +54,7 @@ def step_metrics(t: np.ndarray, y: np.ndarray, ref: np.ndarray, *, band: float =
         outside = np.flatnonzero(np.abs(seg_e) > band * abs(size))
         if outside.size == 0:
             settle, settled = 0.0, True
-        elif outside[-1] == seg_e.size - 1:
+        elif outside[-1] == seg_e.size - 1 or seg_t[-1] - seg_t[outside[-1] + 1] < dwell:
             settle, settled = None, False
         else:
             settle, settled = float(seg_t[outside[-1] + 1] - t[i0]), True

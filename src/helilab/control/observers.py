@@ -3,8 +3,9 @@
 Per axis i the observer is ``q_hat' = v_hat + (k_p/E_i)(y - q_hat)``,
 ``v_hat' = (k_v/E_i^2)(y - q_hat)``: error poles are the roots of
 ``s^2 + (k_p/E) s + k_v/E^2``, i.e. ``-2/E`` and ``-3/E`` for k_p = 5, k_v = 6 (the
-reference code; the paper's text names the constants the other way round in its
-characteristic polynomial, with the same roots).
+reference code). Eq. (24) gives, in ``E s``, the polynomial ``s^2 + k_p s + k_v``; the
+paper's text after (25) writes ``s^2 + k_v s + k_p``, i.e. with the names swapped. The
+code's values are used with (24) as printed, as in the reference code.
 """
 
 from __future__ import annotations

@@ -61,13 +61,19 @@ class SimOptions:
         if not self.dt > 0:
             raise ConfigurationError(f"dt must be > 0, got {self.dt}")
         if self.method not in _METHODS:
-            raise ConfigurationError(f"method must be one of {sorted(_METHODS)}, got {self.method!r}")
+            raise ConfigurationError(
+                f"method must be one of {sorted(_METHODS)}, got {self.method!r}")
         ratio = self.control_period / self.dt
         if not self.control_period > 0 or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ConfigurationError(
                 f"control_period {self.control_period} must be a positive multiple of dt {self.dt}")
         if self.log_every < 1:
             raise ConfigurationError(f"log_every must be >= 1, got {self.log_every}")
+        if self.first_control is not None:
+            first = self.first_control / self.dt
+            if not self.first_control >= 0 or abs(first - round(first)) > 1e-9:
+                raise ConfigurationError(f"first_control {self.first_control} must be a "
+                                         f"non-negative multiple of dt {self.dt}")
 
     @property
     def ctrl_every(self) -> int:
@@ -219,6 +225,9 @@ def simulate(loop: Loop, duration: float, x0: np.ndarray, xh0: np.ndarray | None
                         work["aux"], work["r"], logs["t"], logs["x"], logs["xh"], logs["r"],
                         logs["u_cmd"], logs["u_sat"], logs["u_act"], logs["aux"], controlled)
 
+    # Compile (or load from cache) outside the timing: a zero-step call without the
+    # controller only logs row 0, which the run itself rewrites.
+    advance(0, 0, False)
     t0 = time.perf_counter()
     if loop.python_controller is None:
         bad = advance(0, n_steps, True)
@@ -246,8 +255,9 @@ def _run_python_controller(loop, options, n_steps, x, xh, noise, vecs, work, adv
     y = np.zeros(loop.ny)
     ticks = list(range(options.ctrl_first, n_steps + 1, options.ctrl_every))
     bounds = [0, *[k for k in ticks if k > 0], n_steps]
+    tick_set = set(ticks)  # O(1) membership: long runs have many ticks
     for n0, n1 in zip(bounds[:-1], bounds[1:], strict=False):
-        if n0 in ticks or (n0 == 0 and options.ctrl_first == 0):
+        if n0 in tick_set:
             t = n0 * options.dt
             nrow = noise[min(n0, noise.shape[0] - 1)]
             reference(t, vecs["pr"], work["r"])
