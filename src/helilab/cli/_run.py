@@ -37,6 +37,8 @@ def run_cmd(
     mismatch: float = typer.Option(
         None, "--mismatch", help="Relative plant/controller parameter mismatch."),
     noise: bool = typer.Option(None, "--noise/--no-noise", help="Measurement noise on/off."),
+    config: Path = typer.Option(
+        None, "--config", help="Scenario configuration file (TOML/JSON), where supported."),
     no_figures: bool = typer.Option(False, "--no-figures", help="Skip the figures."),
 ) -> None:
     """Run a closed-loop scenario and write its artefacts."""
@@ -46,7 +48,7 @@ def run_cmd(
     t0 = time.perf_counter()
     result = registry.run(sc.name, duration=duration, plant=plant,
                           controller_model=controller_model, seed=seed, mismatch=mismatch,
-                          noise=noise)
+                          noise=noise, config=config)
     out_dir = result.write(out or Path("runs") / sc.name, figures=not no_figures)
     if json_out:
         print(registry.metrics_json(result.metrics))
