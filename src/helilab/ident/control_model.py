@@ -1,0 +1,222 @@
+"""Gray-box identification of the 3-DOF control model (5e) (seed 000, Section IV-B1).
+
+Staged as in the paper: (1) the free-motion parameters a_eps1, a_eps2, c_eps, a_theta,
+c_theta from the zero-voltage releases (output error on epsilon and theta: the travel
+does not move in the model without thrust); (2) all nine parameters from the free and
+forced experiments, warm-started from (1). Forced experiments use the N-step prediction
+error by default (records of ``horizon_s`` started from the state estimated from the
+data): replaying a closed-loop record open loop lets the travel drift away (it is an
+integrator, and the model has no rotor-drag term), which output error would fit as a
+frozen travel axis. ``method="output-error"`` replays whole experiments instead.
+
+Inputs: scaled forces f~_i = h~(2 v_i) with the identified thrust map (or the recorded
+f~ columns). The b's are the scaled b~ of Table I.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from helilab.data.experiment import Experiment
+from helilab.errors import ConfigurationError, DataError
+from helilab.ident import greybox as gb
+from helilab.plants.quanser3dof import ControlModelParams, ThrustMap, control_params
+
+NAMES = ControlModelParams.names()
+FREE_MOTION = ("a_eps1", "a_eps2", "c_eps", "a_theta", "c_theta")
+#: Which input combination excites each input gain.
+B_INPUT = {"b_lambda": "f_s", "b_eps": "f_s", "b_theta": "f_d"}
+METHODS = ("prediction-error", "output-error")
+
+
+def model() -> gb.Model:
+    """The control model as a replay model (parameters in Table I order)."""
+    return gb.Model(rhs="helilab.plants.quanser3dof.control_model:rhs", names=NAMES,
+                    pack=lambda th: np.asarray(th, dtype=float), nx=6, outputs=(0, 1, 2),
+                    linear_pack=True)
+
+
+def default_bounds() -> tuple[np.ndarray, np.ndarray]:
+    """Physical bounds from the parameter set (b~ > 0, c >= 0; a's free)."""
+    info = ControlModelParams.field_info()
+    lo = np.array([info[n]["lo"] for n in NAMES], dtype=float)
+    hi = np.array([info[n]["hi"] for n in NAMES], dtype=float)
+    lo[[NAMES.index(n) for n in B_INPUT]] = 1e-6
+    return lo, hi
+
+
+@dataclasses.dataclass(frozen=True)
+class ControlConfig:
+    """Settings of :func:`identify_control`.
+
+    Attributes
+    ----------
+    method : {"prediction-error", "output-error"}
+        Criterion on the forced experiments (free motion always uses output error).
+    horizon_s : float
+        Prediction horizon of the N-step prediction error [s].
+    staged : bool
+        Fit the free-motion parameters first (needs free-motion experiments).
+    fixed : tuple of str
+        Parameters held at their initial value.
+    loss, f_scale : str, float
+        Robust loss of the least squares (see :class:`~helilab.ident.greybox.FitOptions`).
+    sigma_deg : (float, float, float)
+        Output scale of lambda, epsilon, theta [deg] (relative weights).
+    h_max : float
+        Largest replay step [s]; the step is the largest multiple of the sample step over
+        which every input is held (exact zero-order hold), at most ``h_max``.
+    rate_window_s : float
+        Savitzky-Golay window for the rates of the record start states [s].
+    initial : ControlModelParams
+        Starting values (reference-code values by default).
+    bounds : dict
+        ``{name: (lo, hi)}`` overriding :func:`default_bounds`.
+    """
+
+    method: str = "prediction-error"
+    horizon_s: float = 2.0
+    staged: bool = True
+    fixed: tuple[str, ...] = ()
+    loss: str = "linear"
+    f_scale: float = 1.0
+    sigma_deg: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    h_max: float = 0.01
+    rate_window_s: float = 0.1
+    initial: ControlModelParams = dataclasses.field(
+        default_factory=lambda: control_params("reference-code"))
+    bounds: dict[str, tuple[float, float]] = dataclasses.field(default_factory=dict)
+    max_nfev: int = 100
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ConfigurationError(f"method must be one of {METHODS}, got {self.method!r}")
+        unknown = (set(self.fixed) | set(self.bounds)) - set(NAMES)
+        if unknown:
+            raise ConfigurationError(f"unknown control-model parameter(s) {sorted(unknown)}; "
+                                     f"known: {', '.join(NAMES)}")
+        if not self.horizon_s > 0 or not self.h_max > 0:
+            raise ConfigurationError("horizon_s and h_max must be > 0")
+
+
+@dataclasses.dataclass
+class ControlIdentification:
+    """Result: identified parameters, standard errors and the stages."""
+
+    params: ControlModelParams
+    std_errors: dict[str, float | None]
+    stages: list[gb.FitResult]
+    grid_step: float
+    wall_time_s: float
+
+    def to_json(self) -> dict:
+        """``params.json`` content."""
+        return {"model": "control", "params": self.params.to_dict(),
+                "std_errors": self.std_errors,
+                "stages": [{"stage": s.stage, "free": list(s.free), "cost": s.cost,
+                            "nfev": s.nfev, "wall_time_s": s.wall_time_s} for s in self.stages]}
+
+
+def sample_step(exps: Sequence[Experiment]) -> float:
+    """The common sample step [s]; experiments at different rates are rejected."""
+    steps = np.array([e.dt for e in exps])
+    if np.any(np.abs(steps - steps[0]) > 1e-6 * steps[0]):
+        raise DataError(f"experiments have different sample steps {sorted(set(steps))} s; "
+                        "resample them to one rate")
+    return float(steps[0])
+
+
+def experiment_records(exp: Experiment, u: np.ndarray, k: int, horizon: int | None,
+                       window_s: float) -> list[gb.Record]:
+    """Replay records of one experiment on the grid of every ``k``-th sample."""
+    qs, qd = gb.estimate_states(exp.t, exp.q, window_s)
+    return gb.records_from_series(exp.name, exp.t, u, exp.q, np.hstack([qs, qd]), k, horizon)
+
+
+def check_excitation(forced: Sequence[Experiment], forces: Sequence[np.ndarray],
+                     free: Sequence[str]) -> None:
+    """Reject a set-up that cannot identify a free input gain."""
+    if not forced:
+        need = [n for n in B_INPUT if n in free]
+        if need:
+            raise DataError(f"no forced identification experiment: {', '.join(need)} cannot "
+                            "be identified; add forced experiments or fix these parameters")
+        return
+    f = np.concatenate(forces)
+    spread = {"f_s": np.ptp(f[:, 0] + f[:, 1]), "f_d": np.ptp(f[:, 0] - f[:, 1])}
+    for name, combo in B_INPUT.items():
+        if name in free and spread[combo] < 1e-6:
+            raise DataError(f"the forced experiments never vary {combo}: {name} cannot be "
+                            "identified; excite it or fix the parameter")
+
+
+def _stage(name: str, exps, forces, free, theta, cfg: ControlConfig, k: int, dt: float,
+           horizon: int | None, sigma: np.ndarray) -> gb.FitResult:
+    recs = []
+    for e, u in zip(exps, forces, strict=True):
+        recs += experiment_records(e, u, k, horizon if e.kind == "forced" else None,
+                                   cfg.rate_window_s)
+    replay = gb.Replay(model(), gb.Batch.from_records(recs, h=k * dt))
+    lo, hi = default_bounds()
+    for n, (a, b) in cfg.bounds.items():
+        lo[NAMES.index(n)], hi[NAMES.index(n)] = a, b
+    opts = gb.FitOptions(sigma_y=tuple(sigma), loss=cfg.loss, f_scale=cfg.f_scale,
+                         max_nfev=cfg.max_nfev)
+    return gb.fit_local(replay, theta, free, lo, hi, options=opts, stage=name)
+
+
+def identify_control(experiments: Sequence[Experiment], thrust: ThrustMap | None,
+                     config: ControlConfig = ControlConfig()) -> ControlIdentification:
+    """Identify the nine control-model parameters from identification experiments.
+
+    Parameters
+    ----------
+    experiments : sequence of Experiment
+        Free and forced experiments (role is not checked here).
+    thrust : ThrustMap or None
+        Map from voltage to scaled force (needed when experiments give voltages).
+    config : ControlConfig
+        Criterion, staging, masks, bounds.
+    """
+    t0 = time.perf_counter()
+    free_exps = [e for e in experiments if e.kind == "free"]
+    forced = [e for e in experiments if e.kind == "forced"]
+    if not experiments:
+        raise DataError("no identification experiment")
+    free_all = tuple(n for n in NAMES if n not in config.fixed)
+    forces = {id(e): e.scaled_forces(thrust) for e in experiments}
+    check_excitation(forced, [forces[id(e)] for e in forced], free_all)
+    if config.staged and not free_exps:
+        raise DataError("the staged identification starts from free-motion experiments and "
+                        "the dataset has none for identification; add some or use staged=False")
+    dt = sample_step(experiments)
+    k = gb.common_hold_factor([forces[id(e)] for e in experiments],
+                              max(1, int(config.h_max / dt + 1e-9)))
+    horizon = (None if config.method == "output-error"
+               else max(1, int(round(config.horizon_s / (k * dt)))))
+    sigma = np.radians(np.asarray(config.sigma_deg, dtype=float))
+    theta = config.initial.to_array()
+    stages = []
+    if config.staged:
+        free1 = tuple(n for n in FREE_MOTION if n not in config.fixed)
+        if free1:
+            s1 = np.array([math.inf, sigma[1], sigma[2]])  # travel does not move: not fitted
+            res = _stage("free motion (output error, epsilon and theta)", free_exps,
+                         [forces[id(e)] for e in free_exps], free1, theta, config, k, dt,
+                         None, s1)
+            stages.append(res)
+            theta = res.theta
+    label = "N-step prediction error" if horizon else "output error"
+    res = _stage(f"all experiments ({label})", experiments,
+                 [forces[id(e)] for e in experiments], free_all, theta, config, k, dt,
+                 horizon, sigma)
+    stages.append(res)
+    gb.warn_undetermined(res)
+    params = ControlModelParams.from_dict(res.values())
+    return ControlIdentification(params=params, std_errors=res.std_errors, stages=stages,
+                                 grid_step=k * dt, wall_time_s=time.perf_counter() - t0)

@@ -1,0 +1,1 @@
+"""Virtual lab: synthetic experiments from models used as "the rig"."""
