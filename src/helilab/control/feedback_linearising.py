@@ -91,7 +91,8 @@ def fl_controller(t, xh, r, cs, p, u, aux):
 
     ``aux[0]`` receives theta_ref [rad].
     """
-    c_l, b_l, a_e1, a_e2, c_e, b_e, a_t, c_t, b_t = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8]
+    c_l, b_l, a_e1, a_e2, c_e = p[0], p[1], p[2], p[3], p[4]
+    b_e, a_t, c_t, b_t = p[5], p[6], p[7], p[8]
     w_l, w_e, w_t = p[9], p[10], p[11]
     x_l, x_e, x_t = p[12], p[13], p[14]
     nu_ff, gfac, reset, thr = p[15], p[16], p[17], p[18]

@@ -249,7 +249,8 @@ def plant_from_json(path: str | Path, base: MechanicalParams | None = None
         return MechanicalParams.from_dict(values, base=base or mechanical_params("reference-code"))
     raise ParameterError(
         f"{path}: parameters {sorted(keys)} are neither mechanical-model names "
-        f"({', '.join(sorted(mech_names))}) nor control-model names ({', '.join(sorted(ctrl_names))})")
+        f"({', '.join(sorted(mech_names))}) nor control-model names "
+        f"({', '.join(sorted(ctrl_names))})")
 
 
 def controller_model_from_json(path: str | Path) -> ControlModelParams:

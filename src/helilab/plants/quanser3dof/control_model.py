@@ -60,7 +60,8 @@ def control_params(name: str = "reference-code") -> ControlModelParams:
 @njit(cache=True)
 def rhs(t, x, u, p, dx):
     """Control model (5e) as a plant; ``u`` = scaled forces, ``p`` = ``to_array()``."""
-    c_l, b_l, a_e1, a_e2, c_e, b_e, a_t, c_t, b_t = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8]
+    c_l, b_l, a_e1, a_e2, c_e = p[0], p[1], p[2], p[3], p[4]
+    b_e, a_t, c_t, b_t = p[5], p[6], p[7], p[8]
     fs = u[0] + u[1]
     fd = u[0] - u[1]
     se = np.sin(x[1])
