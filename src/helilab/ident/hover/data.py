@@ -1,0 +1,150 @@
+"""Data contract of a hover flight record: reader, validator and writer.
+
+A flight record is a CSV or Parquet table sampled at a fixed rate (50 Hz in seed 001):
+
+=========  ======  ==============================================================
+column     unit    meaning
+=========  ======  ==============================================================
+t          s       time, strictly increasing at a fixed step
+u_lat      \\-      cyclic command driving pitch (paper naming), with trim
+u_lon      \\-      cyclic command driving roll, with trim
+u_m        \\-      main-rotor collective, with trim
+u_t        \\-      tail-rotor collective, with trim
+u, v, w    m/s     body velocities
+theta,phi  rad     pitch and roll angles
+q, p, r    rad/s   pitch, roll and yaw rates
+x, y, z    m       optional position (earth axes)
+psi        rad     optional heading
+=========  ======  ==============================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from helilab.errors import DataError
+
+INPUTS = ("u_lat", "u_lon", "u_m", "u_t")
+OUTPUTS = ("u", "v", "w", "theta", "phi", "q", "p", "r")
+OPTIONAL = ("x", "y", "z", "psi")
+UNITS = {"t": "s", "u_lat": "-", "u_lon": "-", "u_m": "-", "u_t": "-", "u": "m/s",
+         "v": "m/s", "w": "m/s", "theta": "rad", "phi": "rad", "q": "rad/s", "p": "rad/s",
+         "r": "rad/s", "x": "m", "y": "m", "z": "m", "psi": "rad"}
+#: Relative tolerance on the sample step before a record counts as irregular.
+STEP_RTOL = 1e-3
+MIN_SAMPLES = 50
+
+
+@dataclass(frozen=True)
+class FlightRecord:
+    """A validated flight record (raw: trim still in, unfiltered).
+
+    Attributes
+    ----------
+    table : pandas.DataFrame
+        Columns ``t``, :data:`INPUTS`, :data:`OUTPUTS` and any of :data:`OPTIONAL`.
+    dt : float
+        Sample step [s].
+    source : str
+        File it came from ('' when built in memory).
+    """
+
+    table: pd.DataFrame
+    dt: float
+    source: str = ""
+
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return len(self.table)
+
+    @property
+    def rate_hz(self) -> float:
+        """Sample rate [Hz]."""
+        return 1.0 / self.dt
+
+    def column(self, name: str) -> np.ndarray:
+        """One channel as a float64 array."""
+        return self.table[name].to_numpy(dtype=np.float64)
+
+
+def validate_table(table: pd.DataFrame, source: str = "flight record") -> FlightRecord:
+    """Check the contract; returns a :class:`FlightRecord` or raises :class:`DataError`.
+
+    Checks: required channels present, numeric, finite (no NaN/inf), at least
+    :data:`MIN_SAMPLES` rows, time strictly increasing at a fixed step (relative
+    deviation below :data:`STEP_RTOL`).
+    """
+    required = ("t",) + INPUTS + OUTPUTS
+    missing = [c for c in required if c not in table.columns]
+    if missing:
+        raise DataError(f"{source}: missing channel(s) {', '.join(missing)}; a hover flight "
+                        f"record needs {', '.join(required)}")
+    cols = list(required) + [c for c in OPTIONAL if c in table.columns]
+    out = pd.DataFrame(index=range(len(table)))
+    for c in cols:
+        values = pd.to_numeric(table[c], errors="coerce").to_numpy(dtype=np.float64)
+        bad = ~np.isfinite(values)
+        if bad.any():
+            first = int(np.flatnonzero(bad)[0])
+            raise DataError(f"{source}: channel {c!r} has {int(bad.sum())} non-numeric, NaN or "
+                            f"infinite value(s), first at row {first}")
+        out[c] = values
+    if len(out) < MIN_SAMPLES:
+        raise DataError(f"{source}: only {len(out)} samples; at least {MIN_SAMPLES} needed")
+    t = out["t"].to_numpy()
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        row = int(np.flatnonzero(steps <= 0)[0]) + 1
+        raise DataError(f"{source}: time 't' is not strictly increasing (row {row})")
+    dt = float(np.median(steps))
+    dev = np.abs(steps - dt) / dt
+    if np.any(dev > STEP_RTOL):
+        row = int(np.argmax(dev)) + 1
+        raise DataError(f"{source}: irregular sampling: step {steps[row - 1]:.6g} s at row {row} "
+                        f"differs from the median step {dt:.6g} s (tolerance {STEP_RTOL:.0e} "
+                        "relative); resample to a fixed rate first")
+    return FlightRecord(out, dt, source)
+
+
+def read_flight_record(path: str | Path) -> FlightRecord:
+    """Read and validate a CSV (``.csv``) or Parquet (``.parquet``/``.pq``) flight record."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"flight record {str(path)!r} does not exist")
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".csv":
+            table = pd.read_csv(path)
+        elif suffix in (".parquet", ".pq"):
+            table = pd.read_parquet(path)
+        else:
+            raise DataError(f"flight record {str(path)!r}: unknown format {suffix!r}; use .csv "
+                            "or .parquet")
+    except DataError:
+        raise
+    except Exception as exc:  # pandas/pyarrow raise many types for malformed files
+        raise DataError(f"flight record {str(path)!r} cannot be read: {exc}") from None
+    return validate_table(table, source=str(path))
+
+
+def write_flight_record(table: pd.DataFrame, path: str | Path) -> Path:
+    """Write a record as CSV or Parquet (by suffix), after validating it."""
+    path = Path(path)
+    rec = validate_table(table, source=str(path))
+    values = rec.table.to_numpy()
+    if not np.all(np.isfinite(values)):  # validate_table guarantees it; kept explicit
+        raise DataError("refusing to write non-finite samples")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    suffix = path.suffix.lower()
+    if suffix == ".csv":
+        rec.table.to_csv(path, index=False, float_format="%.9g")
+    elif suffix in (".parquet", ".pq"):
+        rec.table.to_parquet(path, index=False)
+    else:
+        raise DataError(f"output {str(path)!r}: unknown format {suffix!r}; use .csv or .parquet")
+    return path
