@@ -79,6 +79,8 @@ _TEMPLATE = '''\
 import numpy as np
 from numba import njit
 
+from helilab.sim.kernel import rejit
+
 {imports}
 
 EST_NONE = 0
@@ -86,7 +88,7 @@ EST_CONT = 1
 EST_DISC = 2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _deriv(t, x, xh, noise, u, pp, ps, pe, est_kind, dx, dxh, y):
     plant(t, x, u, pp, dx)
     if est_kind == EST_CONT:
@@ -94,14 +96,13 @@ def _deriv(t, x, xh, noise, u, pp, ps, pe, est_kind, dx, dxh, y):
         estimator_rhs(t, xh, y, u, pe, dxh)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _step(t, h, x, xh, noise, u, pp, ps, pe, est_kind, method, ny, w):
-    # w: (8, m) work rows; m >= max(nx, nxh, ny)
+    # w: the 11 work vectors allocated once per run (no slicing per step):
+    # k1x..k4x (nx), k1h..k4h (nh), xs (nx), hs (nh), y (ny)
+    k1x, k2x, k3x, k4x, k1h, k2h, k3h, k4h, xs, hs, y = w
     nx = x.size
-    nh = xh.size
-    k1x = w[0, :nx]; k2x = w[1, :nx]; k3x = w[2, :nx]; k4x = w[3, :nx]
-    k1h = w[4, :nh]; k2h = w[5, :nh]; k3h = w[6, :nh]; k4h = w[7, :nh]
-    xs = w[8, :nx]; hs = w[9, :nh]; y = w[10, :ny]
+    nh = xh.size if est_kind == EST_CONT else 0  # only a continuous estimator integrates
     _deriv(t, x, xh, noise, u, pp, ps, pe, est_kind, k1x, k1h, y)
     if method == 1:  # Bogacki-Shampine RK3, as Simulink ode3
         for i in range(nx):
@@ -116,9 +117,8 @@ def _step(t, h, x, xh, noise, u, pp, ps, pe, est_kind, method, ny, w):
         _deriv(t + 0.75 * h, xs, hs, noise, u, pp, ps, pe, est_kind, k3x, k3h, y)
         for i in range(nx):
             x[i] += h * (2.0 / 9.0 * k1x[i] + 1.0 / 3.0 * k2x[i] + 4.0 / 9.0 * k3x[i])
-        if est_kind == EST_CONT:
-            for i in range(nh):
-                xh[i] += h * (2.0 / 9.0 * k1h[i] + 1.0 / 3.0 * k2h[i] + 4.0 / 9.0 * k3h[i])
+        for i in range(nh):
+            xh[i] += h * (2.0 / 9.0 * k1h[i] + 1.0 / 3.0 * k2h[i] + 4.0 / 9.0 * k3h[i])
     else:  # classic RK4
         for i in range(nx):
             xs[i] = x[i] + 0.5 * h * k1x[i]
@@ -137,12 +137,18 @@ def _step(t, h, x, xh, noise, u, pp, ps, pe, est_kind, method, ny, w):
         _deriv(t + h, xs, hs, noise, u, pp, ps, pe, est_kind, k4x, k4h, y)
         for i in range(nx):
             x[i] += h / 6.0 * (k1x[i] + 2.0 * k2x[i] + 2.0 * k3x[i] + k4x[i])
-        if est_kind == EST_CONT:
-            for i in range(nh):
-                xh[i] += h / 6.0 * (k1h[i] + 2.0 * k2h[i] + 2.0 * k3h[i] + k4h[i])
+        for i in range(nh):
+            xh[i] += h / 6.0 * (k1h[i] + 2.0 * k2h[i] + 2.0 * k3h[i] + k4h[i])
 
 
 @njit(cache=True)
+def _work(nx, nh, ny):
+    """The work vectors of :func:`_step`."""
+    return (np.zeros(nx), np.zeros(nx), np.zeros(nx), np.zeros(nx), np.zeros(nh),
+            np.zeros(nh), np.zeros(nh), np.zeros(nh), np.zeros(nx), np.zeros(nh), np.zeros(ny))
+
+
+@njit(cache=True, inline="always")
 def _finite(x):
     s = 0.0
     for i in range(x.size):
@@ -150,48 +156,100 @@ def _finite(x):
     return np.isfinite(s)
 
 
-@njit(cache=True)
-def run(x, xh, w_est, cs, pp, ps, pe, pc, pr, pa, noise, h, n0, n_steps, ctrl_every,
-        ctrl_first, est_kind, method, ny, log_every, u_cmd, u_sat, u_act, aux, r,
-        out_t, out_x, out_xh, out_r, out_ucmd, out_usat, out_uact, out_aux, controlled):
-    """Advance steps n0 .. n0+n_steps-1 (and log step n0+n_steps when it is the last)."""
-    nx = x.size
-    nh = xh.size
-    m = max(nx, max(nh, ny))
-    w = np.zeros((11, m))
-    y = np.zeros(ny)
+@njit(cache=True, inline="always")
+def _put(out, k, v):
+    # out[k, :] = v without creating a view
+    for i in range(v.size):
+        out[k, i] = v[i]
+
+
+@njit(cache=True, inline="always")
+def _noise_row(noise, n, nrow):
+    # Copy noise row n (the last row beyond the end) into nrow; False when nothing changed.
     n_noise = noise.shape[0]
+    j = n if n < n_noise else n_noise - 1
+    for i in range(nrow.size):
+        nrow[i] = noise[j, i]
+
+
+@njit(cache=True, inline="always")
+def _tick(n, t, x, xh, w_est, cs, ps, pe, pc, pr, pa, nrow, ctrl_every, ctrl_first, est_kind,
+          controlled, u_cmd, u_sat, u_act, aux, r, y):
+    # What happens at t_n before the plant advances: the reference and, on a controller
+    # tick, the sensor / discrete estimator, the controller and the actuator (held after).
+    reference(t, pr, r)
+    if controlled and n >= ctrl_first and (n - ctrl_first) % ctrl_every == 0:
+        if est_kind == EST_DISC:
+            sensor(t, x, nrow, ps, y)
+            estimator_update(t, w_est, y, u_act, pe, xh)
+        elif est_kind == EST_NONE:
+            sensor(t, x, nrow, ps, y)
+            for i in range(xh.size):
+                xh[i] = y[i]
+        controller(t, xh, r, cs, pc, u_cmd, aux)
+        actuator(u_cmd, pa, u_sat, u_act)
+
+
+@njit(cache=True, _nrt=False)
+def _loop(x, xh, w_est, cs, pp, ps, pe, pc, pr, pa, noise, h, n0, n_steps, ctrl_every,
+          ctrl_first, est_kind, method, ny, log_every, u_cmd, u_sat, u_act, aux, r,
+          out_t, out_x, out_xh, out_r, out_ucmd, out_usat, out_uact, out_aux, controlled,
+          w, y, nrow):
+    # Compiled without reference counting (_nrt=False): the arrays all belong to the
+    # caller, and the incref/decref pairs numba would emit around every array use in this
+    # loop cost more than the physics. Nothing here allocates.
+    varying = noise.shape[0] > 1
+    _noise_row(noise, n0, nrow)
     for n in range(n0, n0 + n_steps + 1):
         t = n * h
-        nrow = noise[n if n < n_noise else n_noise - 1]
-        reference(t, pr, r)
-        if controlled and n >= ctrl_first and (n - ctrl_first) % ctrl_every == 0:
-            if est_kind == EST_DISC:
-                sensor(t, x, nrow, ps, y)
-                estimator_update(t, w_est, y, u_act, pe, xh)
-            elif est_kind == EST_NONE:
-                sensor(t, x, nrow, ps, y)
-                for i in range(nh):
-                    xh[i] = y[i]
-            controller(t, xh, r, cs, pc, u_cmd, aux)
-            actuator(u_cmd, pa, u_sat, u_act)
+        if varying:
+            _noise_row(noise, n, nrow)
+        _tick(n, t, x, xh, w_est, cs, ps, pe, pc, pr, pa, nrow, ctrl_every, ctrl_first,
+              est_kind, controlled, u_cmd, u_sat, u_act, aux, r, y)
         k_log = n // log_every
         if n % log_every == 0 and k_log < out_t.size:
             out_t[k_log] = t
-            out_x[k_log, :] = x
-            out_xh[k_log, :] = xh
-            out_r[k_log, :] = r
-            out_ucmd[k_log, :] = u_cmd
-            out_usat[k_log, :] = u_sat
-            out_uact[k_log, :] = u_act
-            out_aux[k_log, :] = aux
+            _put(out_x, k_log, x)
+            _put(out_xh, k_log, xh)
+            _put(out_r, k_log, r)
+            _put(out_ucmd, k_log, u_cmd)
+            _put(out_usat, k_log, u_sat)
+            _put(out_uact, k_log, u_act)
+            _put(out_aux, k_log, aux)
         if n == n0 + n_steps:
             break
         _step(t, h, x, xh, nrow, u_act, pp, ps, pe, est_kind, method, ny, w)
         if not (_finite(x) and _finite(xh)):
             return n + 1
     return -1
+
+
+@njit(cache=True)
+def run(x, xh, w_est, cs, pp, ps, pe, pc, pr, pa, noise, h, n0, n_steps, ctrl_every,
+        ctrl_first, est_kind, method, ny, log_every, u_cmd, u_sat, u_act, aux, r,
+        out_t, out_x, out_xh, out_r, out_ucmd, out_usat, out_uact, out_aux, controlled):
+    """Advance steps n0 .. n0+n_steps-1 (and log step n0+n_steps when it is the last)."""
+    w = _work(x.size, xh.size, ny)
+    return _loop(x, xh, w_est, cs, pp, ps, pe, pc, pr, pa, noise, h, n0, n_steps, ctrl_every,
+                 ctrl_first, est_kind, method, ny, log_every, u_cmd, u_sat, u_act, aux, r,
+                 out_t, out_x, out_xh, out_r, out_ucmd, out_usat, out_uact, out_aux,
+                 controlled, w, np.zeros(ny), np.zeros(noise.shape[1]))
 '''
+
+
+def rejit(part):
+    """A part compiled again from its Python source with reference counting on.
+
+    The loop is compiled with ``_nrt=False``, which numba passes on to callees compiled on
+    demand; the part's own options (``fastmath``, ``error_model``...) are kept, NRT is set
+    explicitly (so a part may allocate), and the copy is not cached on its own (the loop
+    that calls it is).
+    """
+    from numba import njit
+
+    opts = {k: v for k, v in part.targetoptions.items() if k not in ("cache", "nopython")}
+    opts["_nrt"] = True
+    return njit(**opts)(part.py_func)
 
 
 def _split(ref: str) -> tuple[str, str]:
@@ -246,7 +304,10 @@ def compile_loop(spec: LoopSpec) -> ModuleType:
     key = hashlib.sha256((repr(sorted(parts.items())) + _DIGEST[modules]).encode()).hexdigest()
     mod_name = f"helilab_loop_{key[:24]}"
     header = "\n".join(f"#   {role}: {ref}" for role, ref in parts.items())
-    imports = "\n".join(f"from {m} import {n} as {role}"
+    # The loop is compiled without reference counting (_nrt=False), a flag that numba
+    # passes on to callees compiled on demand; each part is therefore re-jitted with NRT
+    # explicitly on, so a part may allocate (e.g. the discrete LTI estimator).
+    imports = "\n".join(f"from {m} import {n} as _{role}_part\n{role} = rejit(_{role}_part)"
                         for role, (m, n) in ((r, _split(v)) for r, v in parts.items()))
     source = _TEMPLATE.format(header=header, imports=imports)
     folder = cache_dir()

@@ -2,114 +2,125 @@
 
 from math import cos, sin
 
+import numpy as np
 from numba import njit
 
 PARAM_ORDER = ('l1', 'l2', 'l3', 'd1', 'd2', 'm1', 'm_axis', 'm_rotor', 'r_lambda', 'r_eps', 'r_theta', 'k_gamma_f', 'g', 'k_lock_lambda', 'k_lock_eps', 'k_lock_theta', 'lambda_eq', 'eps_eq', 'theta_eq')
+N_DERIVED = 21
 
 
-@njit(cache=True)
+def kernel_vector(values):
+    """Kernel parameter vector: the PARAM_ORDER values then the derived constants."""
+    values = np.asarray(values, dtype=np.float64)
+    if values.shape != (19,):
+        raise ValueError(f"need 19 values in PARAM_ORDER, got shape {values.shape}")
+    l1, l2, l3, d1, d2, m1, m_axis, m_rotor, r_lambda, r_eps, r_theta, k_gamma_f, g, k_lock_lambda, k_lock_eps, k_lock_theta, lambda_eq, eps_eq, theta_eq = (float(v) for v in values)
+    derived = [
+        4*d2*l2*m_rotor,  # P0
+        2*d1*l1*m1,  # P1
+        2*m_rotor*(d2 - l3)*(d2 + l3),  # P2
+        -d1**2*m1 + l1**2*m1 + l2**2*m_axis + 2*l2**2*m_rotor - 2*l3**2*m_rotor,  # P3
+        d1**2*m1 + 2*d2**2*m_rotor + 2*l3**2*m_rotor,  # P4
+        2*d2*l2*m_rotor,  # P5
+        2*m_rotor*(d2**2 + l3**2),  # P6
+        d1**2*m1 + l1**2*m1 + l2**2*m_axis + 2*l2**2*m_rotor + 2*l3**2*m_rotor,  # P7
+        k_lock_lambda*lambda_eq,  # P8
+        4*m_rotor*(d2 - l3)*(d2 + l3),  # P9
+        2*(d1**2*m1 - l1**2*m1 - l2**2*m_axis - 2*l2**2*m_rotor + 2*l3**2*m_rotor),  # P10
+        8*d2*l2*m_rotor,  # P11
+        4*d1*l1*m1,  # P12
+        4*d2**2*m_rotor,  # P13
+        2*d2*g*m_rotor,  # P14
+        d1*g*m1,  # P15
+        g*(l1*m1 - l2*m_axis - 2*l2*m_rotor),  # P16
+        eps_eq*k_lock_eps,  # P17
+        d1*l1*m1,  # P18
+        4*l3**2*m_rotor,  # P19
+        k_lock_theta*theta_eq,  # P20
+    ]
+    return np.concatenate([values, np.array(derived)])
+
+
+@njit(cache=True, inline='always')  # inlined into rhs: no call overhead per stage
 def mass_forcing(x, f, p):
     """Unique entries of M(q) and the forcing F(q, qdot, f), with M qddot = F.
 
+    ``p`` is ``kernel_vector(values)``.
     Returns (M00, M01, M02, M11, M12, M22, F0, F1, F2).
     """
-    l1 = p[0]
     l2 = p[1]
     l3 = p[2]
-    d1 = p[3]
-    d2 = p[4]
-    m1 = p[5]
-    m_axis = p[6]
-    m_rotor = p[7]
     r_lambda = p[8]
     r_eps = p[9]
     r_theta = p[10]
     k_gamma_f = p[11]
-    g = p[12]
     k_lock_lambda = p[13]
     k_lock_eps = p[14]
     k_lock_theta = p[15]
-    lambda_eq = p[16]
-    eps_eq = p[17]
-    theta_eq = p[18]
+    P0 = p[19]
+    P1 = p[20]
+    P2 = p[21]
+    P3 = p[22]
+    P4 = p[23]
+    P5 = p[24]
+    P6 = p[25]
+    P7 = p[26]
+    P8 = p[27]
+    P9 = p[28]
+    P10 = p[29]
+    P11 = p[30]
+    P12 = p[31]
+    P13 = p[32]
+    P14 = p[33]
+    P15 = p[34]
+    P16 = p[35]
+    P17 = p[36]
+    P18 = p[37]
+    P19 = p[38]
+    P20 = p[39]
     q0 = x[0]
     q1 = x[1]
     q2 = x[2]
     w0 = x[3]
     w1 = x[4]
     w2 = x[5]
-    s0 = sin(q0)
-    s1 = sin(q1)
-    s2 = sin(q2)
-    k0 = cos(q0)
-    k1 = cos(q1)
-    k2 = cos(q2)
+    s1 = sin(x[1])
+    k1 = cos(x[1])
+    s2 = sin(x[2])
+    k2 = cos(x[2])
     f1 = f[0]
     f2 = f[1]
-    c0 = d1*s1
-    c1 = s1**2
-    c2 = d1**2
-    c3 = c2*m1
-    c4 = k1**2
-    c5 = l1**2
-    c6 = c5*m1
-    c7 = l2**2
-    c8 = c7*m_axis
-    c9 = k1*s1
-    c10 = 4*m_rotor
-    c11 = c10*c9
-    c12 = k2*l2
-    c13 = c12*d2
-    c14 = d2**2
-    c15 = 2*m_rotor
-    c16 = c14*c15
-    c17 = c15*c7
-    c18 = l3**2
-    c19 = c15*c18
-    c20 = s2**2
-    c21 = c16*c20
-    c22 = k2**2
-    c23 = c19*c22
-    c24 = l2*s2
-    c25 = c15*d2
-    c26 = c24*c25
-    c27 = c16*k1
-    c28 = k2*s2
-    c29 = c19*k1
-    c30 = c16*s1
-    c31 = c19*s1
-    c32 = c12*c25
-    c33 = c16*c22
-    c34 = c19*c20
-    c35 = f2*l3
-    c36 = w1*w2
-    c37 = d1*l1*m1
-    c38 = w0*w1
-    c39 = 2*c38
-    c40 = w1**2
-    c41 = w2**2
-    c42 = c11*c38
-    c43 = c10*c13
-    c44 = c36*k1
-    c45 = c28*c40
-    c46 = w0*w2
-    c47 = c10*c28
-    c48 = g*k1
-    c49 = c48*l2
-    c50 = w0**2
-    c51 = c50*k1
-    c52 = c51*s1
-    c53 = c46*k1
-    c54 = c38*k1
-    M00 = -2*c0*k1*l1*m1 + c1*c16 + c1*c19 + c1*c3 + c11*c13 + c17*c4 + c21*c4 + c23*c4 + c4*c6 + c4*c8
-    M01 = c26*s1 - c27*c28 + c28*c29
-    M02 = c30 + c31 + c32*k1
-    M11 = c17 + c3 + c33 + c34 + c6 + c8
-    M12 = c26
-    M22 = c16 + c19
-    F0 = -c1*c37*c39 + 4*c1*d2*k2*l2*m_rotor*w0*w1 + 4*c14*c20*k1*m_rotor*s1*w0*w1 + 2*c14*c22*k1*m_rotor*w1*w2 - c14*c4*c46*c47 - c14*c42 + 2*c18*c20*k1*m_rotor*w1*w2 + 4*c18*c22*k1*m_rotor*s1*w0*w1 + 4*c18*c4*k2*m_rotor*s2*w0*w2 + 2*c18*c40*k2*m_rotor*s1*s2 - c18*c42 - c21*c44 - c23*c44 - c24*f1*k1 - c24*f2*k1 - c26*c40*k1 - c27*c36 - c29*c36 - c3*c39*c9 - c30*c45 - c35*s1 - c38*c4*c43 + 2*c4*d1*l1*m1*w0*w1 + 2*c41*d2*k1*l2*m_rotor*s2 + 2*c5*k1*m1*s1*w0*w1 + 2*c7*k1*m_axis*s1*w0*w1 + 4*c7*k1*m_rotor*s1*w0*w1 + 4*d2*k1*l2*m_rotor*s1*s2*w0*w2 + f1*k1*k2*k_gamma_f + f1*l3*s1 + f2*k1*k2*k_gamma_f + k_lock_lambda*lambda_eq - k_lock_lambda*q0 - r_lambda*w0
-    F1 = -c0*g*m1 - c1*c32*c50 + c1*c50*d1*l1*m1 + 2*c14*c22*k1*m_rotor*w0*w2 + 2*c14*c50*k1*m_rotor*s1 + 2*c14*k1*m_rotor*w0*w2 + 4*c14*k2*m_rotor*s2*w1*w2 - c15*c49 - c17*c52 + 2*c18*c20*k1*m_rotor*w0*w2 - c18*c36*c47 + 2*c18*c50*k1*m_rotor*s1 + 2*c18*k1*m_rotor*w0*w2 + c2*c50*k1*m1*s1 - c20*c30*c51 - c21*c53 - c22*c31*c51 - c23*c53 - c25*g*k2*s1 - c32*c41 - c37*c4*c50 + 2*c4*c50*d2*k2*l2*m_rotor - c43*c46*s1 - c49*m_axis - c52*c6 - c52*c8 + eps_eq*k_lock_eps + f1*k2*l2 + f1*k_gamma_f*s2 + f2*k2*l2 + f2*k_gamma_f*s2 + g*k1*l1*m1 - k_lock_eps*q1 - r_eps*w1
-    F2 = 2*c14*c20*k1*m_rotor*w0*w1 + 2*c14*c4*c50*k2*m_rotor*s2 - c16*c45 + 2*c18*c22*k1*m_rotor*w0*w1 + 2*c18*c40*k2*m_rotor*s2 - c19*c28*c4*c50 - c25*c48*s2 - c26*c52 - c27*c38 - c29*c38 - c33*c54 - c34*c54 - c35 + 4*d2*k2*l2*m_rotor*s1*w0*w1 + f1*l3 - k_lock_theta*q2 + k_lock_theta*theta_eq - r_theta*w2
+    c0 = k1**2
+    c1 = k1*s1
+    c2 = P0*k2
+    c3 = k2**2
+    c4 = P2*c3
+    c5 = k1*k2
+    c6 = P2*c5 - P5*s1
+    c7 = P5*k1
+    c8 = w2**2
+    c9 = P9*c3
+    c10 = w1*w2
+    c11 = k2*s1
+    c12 = s2*w1**2
+    c13 = l3*s1
+    c14 = k1*s2
+    c15 = c14*l2
+    c16 = c5*k_gamma_f
+    c17 = w0*w1
+    c18 = P5*k2
+    c19 = k2*l2 + k_gamma_f*s2
+    c20 = P19*k1 - c2*s1 + c9*k1
+    c21 = w0**2
+    M00 = -P1*c1 + P3*c0 + P4 - c0*c4 + c1*c2
+    M01 = -c6*s2
+    M02 = P6*s1 + c7*k2
+    M11 = P7 + c4
+    M12 = P5*s2
+    M22 = P6
+    F0 = P5*c8*k1*s2 + P8 - c10*k1*(P13 - c9) - c12*(P2*c11 + c7) - c17*(P1 + P10*c1 + P11*c0*k2 - P12*c0 + c1*c9 - c2) + f1*(c13 - c15 + c16) - f2*(c13 + c15 - c16) + k1*s2*w0*w2*(P0*s1 - P9*c5) - k_lock_lambda*q0 - r_lambda*w0
+    F1 = -P14*c11 - P15*s1 + P16*k1 + P17 + P9*c10*k2*s2 - c18*c8 + c19*f1 + c19*f2 + c20*w0*w2 + c21*(-P1*c0 + P18 - P3*c1 + c0*c2 + c1*c4 - c18) - k_lock_eps*q1 - r_eps*w1
+    F2 = -P14*c14 - P2*c12*k2 + P20 - c17*c20 + c21*c6*k1*s2 + f1*l3 - f2*l3 - k_lock_theta*q2 - r_theta*w2
     return M00, M01, M02, M11, M12, M22, F0, F1, F2
 
 

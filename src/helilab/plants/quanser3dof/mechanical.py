@@ -77,12 +77,12 @@ class MechanicalParams(ParamSet):
         return self.m2 / 2 if self.placement == "code" else self.m3 / 2
 
     def to_kernel(self) -> np.ndarray:
-        """Parameter vector of :func:`rhs`, in ``derive.PARAM_ORDER``."""
+        """Parameter vector of :func:`rhs`: ``derive.PARAM_ORDER`` then derived constants."""
         v = {"m1": self.m1, "m_axis": self.m_axis, "m_rotor": self.m_rotor,
              "k_lock_lambda": self.k_lock * self.lock_lambda,
              "k_lock_eps": self.k_lock * self.lock_eps,
              "k_lock_theta": self.k_lock * self.lock_theta}
-        return np.array([v[n] if n in v else getattr(self, n) for n in eom.PARAM_ORDER])
+        return eom.kernel_vector([v[n] if n in v else getattr(self, n) for n in eom.PARAM_ORDER])
 
 
 PARAM_SETS: dict[str, MechanicalParams] = {
@@ -103,20 +103,19 @@ def mechanical_params(name: str = "reference-code") -> MechanicalParams:
 
 @njit(cache=True)
 def solve3(m00, m01, m02, m11, m12, m22, f0, f1, f2):
-    """Solve the symmetric positive definite 3x3 system ``M a = F`` (Cholesky, scalars)."""
-    l00 = np.sqrt(m00)
-    l10 = m01 / l00
-    l20 = m02 / l00
-    l11 = np.sqrt(m11 - l10 * l10)
-    l21 = (m12 - l20 * l10) / l11
-    l22 = np.sqrt(m22 - l20 * l20 - l21 * l21)
-    z0 = f0 / l00
-    z1 = (f1 - l10 * z0) / l11
-    z2 = (f2 - l20 * z0 - l21 * z1) / l22
-    a2 = z2 / l22
-    a1 = (z1 - l21 * a2) / l11
-    a0 = (z0 - l10 * a1 - l20 * a2) / l00
-    return a0, a1, a2
+    """Solve the symmetric positive definite 3x3 system ``M a = F`` (adjugate, scalars).
+
+    One division and no square root: the shortest dependency chain per evaluation.
+    """
+    c00 = m11 * m22 - m12 * m12
+    c01 = m02 * m12 - m01 * m22
+    c02 = m01 * m12 - m02 * m11
+    c11 = m00 * m22 - m02 * m02
+    c12 = m01 * m02 - m00 * m12
+    c22 = m00 * m11 - m01 * m01
+    inv = 1.0 / (m00 * c00 + m01 * c01 + m02 * c02)
+    return ((c00 * f0 + c01 * f1 + c02 * f2) * inv, (c01 * f0 + c11 * f1 + c12 * f2) * inv,
+            (c02 * f0 + c12 * f1 + c22 * f2) * inv)
 
 
 @njit(cache=True)

@@ -1,0 +1,201 @@
+"""Reference backend: the sampled-data closed loop written plainly on ``scipy.integrate``.
+
+It exists to validate the compiled fixed-step simulator (:func:`helilab.sim.simulate`) and
+to measure how much faster that is; it is deliberately straightforward:
+
+* the continuous states (plant, and a continuous estimator) are integrated with
+  :func:`scipy.integrate.solve_ivp` (RK45, ``rtol = 1e-6``, ``atol = 1e-9`` by default), one
+  call per controller period, the command held constant over the call;
+* the sensor (hence the quantiser) is evaluated inside the right-hand side, so the
+  estimator sees the quantised angles at every evaluation, as in the fast path;
+* at each controller tick the sensor / discrete estimator, the controller and the
+  actuator run in Python (calling the loop's compiled parts one by one, so the physics is
+  the same code; only time stepping and sequencing differ);
+* the result is sampled on the fixed-step grid of ``options.dt`` and returned as a
+  :class:`~helilab.sim.simulate.SimResult`, row for row comparable with the fast path.
+
+The same timing rules hold: no command before ``first_control``, then a tick every
+``control_period``, the reference evaluated at each sample. Measurement noise is not
+supported here (the fast path indexes noise per fixed step; an adaptive solver has none).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from helilab.errors import ConfigurationError, SimulationDiverged
+from helilab.sim.simulate import Loop, SimOptions, SimResult, _f64, _part
+
+
+class _Parts:
+    """The loop's parts and vectors, and the held signals of the sampled-data loop."""
+
+    def __init__(self, loop: Loop, nx: int) -> None:
+        s = loop.spec
+        self.loop, self.nx = loop, nx
+        self.plant, self.sensor = _part(s.plant), _part(s.sensor)
+        self.controller, self.reference = _part(s.controller), _part(s.reference)
+        self.actuator = _part(s.actuator)
+        self.est_rhs, self.est_update = _part(s.estimator_rhs), _part(s.estimator_update)
+        self.pp, self.ps = _f64(loop.plant_params, "plant_params"), _f64(loop.sensor_params,
+                                                                         "sensor_params")
+        self.pe = _f64(loop.estimator_params, "estimator_params")
+        self.pc = _f64(loop.controller_params, "controller_params")
+        self.pr = _f64(loop.reference_params, "reference_params")
+        self.pa = _f64(loop.actuator_params, "actuator_params")
+        self.w_est = np.array(loop.estimator_state, dtype=float)
+        self.cs = np.array(loop.controller_state, dtype=float)
+        self.u_cmd, self.u_sat, self.u_act = (np.zeros(loop.nu) for _ in range(3))
+        self.aux, self.r = np.zeros(loop.naux), np.zeros(loop.nr)
+        self.y, self.noise = np.zeros(loop.ny), np.zeros(loop.ny)
+        self.continuous = s.estimator == "continuous"
+
+    def rhs(self, t: float, z: np.ndarray) -> np.ndarray:
+        """Derivative of the continuous states ``z = [x, xh]`` (held command)."""
+        x = np.ascontiguousarray(z[:self.nx])
+        dz = np.zeros_like(z)
+        dx = np.zeros(self.nx)
+        self.plant(t, x, self.u_act, self.pp, dx)
+        dz[:self.nx] = dx
+        if self.continuous:
+            xh = np.ascontiguousarray(z[self.nx:])
+            dxh = np.zeros(xh.size)
+            self.sensor(t, x, self.noise, self.ps, self.y)  # the quantiser, in every stage
+            self.est_rhs(t, xh, self.y, self.u_act, self.pe, dxh)
+            dz[self.nx:] = dxh
+        return dz
+
+    def tick(self, t: float, x: np.ndarray, xh: np.ndarray) -> None:
+        """Controller call at ``t``: measurement / discrete estimate, law, actuator."""
+        kind = self.loop.spec.estimator
+        if kind != "continuous":
+            self.sensor(t, x, self.noise, self.ps, self.y)
+            if kind == "discrete":
+                self.est_update(t, self.w_est, self.y, self.u_act, self.pe, xh)
+            else:
+                xh[:] = self.y[:xh.size]
+        if self.loop.python_controller is not None:
+            u, aux = self.loop.python_controller(t, xh.copy(), self.r.copy(), self.cs)
+            self.u_cmd[:] = np.asarray(u, dtype=float)
+            self.aux[:] = np.asarray(aux, dtype=float).reshape(self.loop.naux)
+        else:
+            self.controller(t, xh, self.r, self.cs, self.pc, self.u_cmd, self.aux)
+        self.actuator(self.u_cmd, self.pa, self.u_sat, self.u_act)
+
+
+def simulate_reference(loop: Loop, duration: float, x0: np.ndarray,
+                       xh0: np.ndarray | None = None, *, options: SimOptions = SimOptions(),
+                       rtol: float = 1e-6, atol: float = 1e-9, method: str = "RK45"
+                       ) -> SimResult:
+    """Simulate a closed loop with ``solve_ivp``, one call per controller period.
+
+    Parameters
+    ----------
+    loop : Loop
+        Parts and parameters (a Python controller is allowed).
+    duration : float
+        End time [s] (rounded to a whole number of ``options.dt``).
+    x0 : array (nx,)
+        Initial plant state.
+    xh0 : array (estimate_size,), optional
+        Initial estimate (zeros by default).
+    options : SimOptions
+        ``dt`` is the output grid [s]; ``control_period``, ``first_control``, ``log_every``
+        and ``throw`` as for :func:`helilab.sim.simulate`; ``method`` is not used.
+    rtol, atol : float
+        Tolerances of the adaptive solver.
+    method : str
+        ``solve_ivp`` method.
+
+    Returns
+    -------
+    SimResult
+        Sampled every ``options.log_every * options.dt``.
+    """
+    if not duration > 0:
+        raise ConfigurationError(f"duration must be > 0, got {duration}")
+    if not (rtol > 0 and atol > 0):
+        raise ConfigurationError(f"rtol and atol must be > 0, got {rtol}, {atol}")
+    x = _f64(x0, "x0").copy()
+    xh = np.zeros(loop.estimate_size) if xh0 is None else _f64(xh0, "xh0").copy()
+    if xh.size != loop.estimate_size:
+        raise ConfigurationError(f"xh0 has {xh.size} entries, the loop needs {loop.estimate_size}")
+    parts = _Parts(loop, x.size)
+    n_steps = int(round(duration / options.dt))
+    ticks = set(range(options.ctrl_first, n_steps + 1, options.ctrl_every))
+    bounds = sorted({0, n_steps, *ticks})
+    logs = _Logs(n_steps + 1, x.size, xh.size, loop)
+    t_start = time.perf_counter()
+    status, message, bad = "ok", "", None
+    for na, nb in zip(bounds, [*bounds[1:], None], strict=True):
+        t_a = na * options.dt
+        parts.reference(t_a, parts.pr, parts.r)
+        if na in ticks:
+            parts.tick(t_a, x, xh)
+        logs.put(na, t_a, x, xh, parts)
+        if nb is None:
+            break
+        try:
+            x, xh = _integrate(parts, na, nb, x, xh, options.dt, logs, rtol, atol, method)
+        except SimulationDiverged as exc:
+            bad, status = exc, "diverged"
+            message = str(exc)
+            break
+    wall = time.perf_counter() - t_start
+    if bad is not None and options.throw:
+        raise bad
+    keep = logs.rows(bad)
+    sel = slice(0, keep, options.log_every)
+    return SimResult(t=logs.t[sel], x=logs.x[sel], xh=logs.xh[sel], r=logs.r[sel],
+                     u_cmd=logs.u_cmd[sel], u_sat=logs.u_sat[sel], u_act=logs.u_act[sel],
+                     aux=logs.aux[sel], status=status, message=message, wall_time_s=wall,
+                     state_names=loop.state_names)
+
+
+def _integrate(parts: _Parts, na: int, nb: int, x, xh, dt, logs, rtol, atol, method):
+    """Integrate from step na to nb with the held command; log the grid points between."""
+    t_a, t_b = na * dt, nb * dt
+    grid = np.arange(na + 1, nb + 1) * dt
+    grid[-1] = t_b
+    z0 = np.concatenate([x, xh]) if parts.continuous else x.copy()
+    sol = solve_ivp(parts.rhs, (t_a, t_b), z0, method=method, t_eval=grid, rtol=rtol, atol=atol)
+    y = np.asarray(sol.y, dtype=float)
+    if sol.status != 0 or y.ndim != 2 or y.shape[1] != grid.size or not np.all(np.isfinite(y)):
+        t_sol = np.atleast_1d(np.asarray(sol.t, dtype=float))
+        t_bad = float(t_sol[-1]) if t_sol.size else t_a
+        state = y[:, -1] if y.ndim == 2 and y.shape[1] else z0
+        logs.failed_at = na + 1  # rows 0..na are valid
+        raise SimulationDiverged(t_bad, state, reason=f"solve_ivp: {sol.message}")
+    nx = x.size
+    for k, n in enumerate(range(na + 1, nb)):
+        xk = sol.y[:nx, k]
+        xhk = sol.y[nx:, k] if parts.continuous else xh
+        parts.reference(grid[k], parts.pr, parts.r)
+        logs.put(n, grid[k], xk, xhk, parts)
+    z = sol.y[:, -1]
+    return z[:nx].copy(), (z[nx:].copy() if parts.continuous else xh)
+
+
+class _Logs:
+    """Full-rate arrays of the reference run."""
+
+    def __init__(self, n: int, nx: int, nh: int, loop: Loop) -> None:
+        self.t = np.zeros(n)
+        self.x, self.xh = np.zeros((n, nx)), np.zeros((n, nh))
+        self.r = np.zeros((n, loop.nr))
+        self.u_cmd, self.u_sat, self.u_act = (np.zeros((n, loop.nu)) for _ in range(3))
+        self.aux = np.zeros((n, loop.naux))
+        self.failed_at: int | None = None
+
+    def put(self, n: int, t: float, x, xh, parts: _Parts) -> None:
+        self.t[n] = t
+        self.x[n], self.xh[n], self.r[n] = x, xh, parts.r
+        self.u_cmd[n], self.u_sat[n], self.u_act[n] = parts.u_cmd, parts.u_sat, parts.u_act
+        self.aux[n] = parts.aux
+
+    def rows(self, bad) -> int:
+        """Number of valid rows (up to the last good sample)."""
+        return self.t.size if bad is None else max(0, min(self.failed_at or 0, self.t.size))
