@@ -13,19 +13,15 @@ mass/length combinations give the same inertia. The data-only Jacobian's flat
 directions are reported (:func:`helilab.ident.greybox.identifiability`); they are fixed
 by the priors: lengths at the measured values, masses at the weighed values (5 %).
 
-Sensitivities are exact complex steps through the compiled multibody model. The
-generated equations use ``math.sin``, which numba types for floats only, so a variant
-of the same generated module with numpy's ``sin``/``cos`` is rendered into the kernel
-cache (:func:`complex_rhs`); the equations stay those of ``plants/quanser3dof``.
+Sensitivities are exact complex steps through the plant's own compiled multibody model
+(the generated equations use numpy's ``sin``/``cos``, which accept complex arguments).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import time
 from collections.abc import Callable, Sequence
-from pathlib import Path
 
 import numpy as np
 
@@ -33,10 +29,7 @@ from helilab.data.experiment import Experiment
 from helilab.errors import ConfigurationError, DataError
 from helilab.ident import greybox as gb
 from helilab.ident.control_model import experiment_records, sample_step
-from helilab.ident.replay import render_module
 from helilab.plants.quanser3dof import MechanicalParams, ThrustMap, mechanical_params
-from helilab.plants.quanser3dof import _eom_generated as eom
-from helilab.plants.quanser3dof import mechanical as mech
 
 NAMES = ("l1", "l2", "l3", "d1", "d2", "m2", "m3", "r_lambda", "r_eps", "r_theta",
          "k_gamma_f", "c")
@@ -47,27 +40,15 @@ _REL_BOX = {"l1": (0.95, 1.05), "l2": (0.95, 1.05), "l3": (0.95, 1.05), "d1": (0
             "d2": (0.2, 5.0), "m2": (0.5, 2.0), "m3": (0.5, 2.0), "r_lambda": (0.2, 5.0),
             "r_eps": (0.2, 5.0), "r_theta": (0.2, 5.0), "c": (0.5, 2.0)}
 K_GAMMA_BOX = (-0.2, -1e-4)  # right-handed propellers: k_gamma_f < 0 (Section II)
-_MATH_IMPORT = "from math import cos, sin"
 
 
 def complex_rhs() -> str:
-    """``"module:rhs"`` of the multibody rhs rendered with numpy trigonometry.
+    """``"module:rhs"`` of the multibody rhs used for complex-step sensitivities.
 
-    Same generated equations and the same ``solve3``/``rhs`` source as
-    :mod:`helilab.plants.quanser3dof.mechanical`; only the imported ``sin``/``cos``
-    differ, so complex arguments compile.
+    The plant's own compiled rhs: the generated equations use numpy's ``sin``/``cos``,
+    which accept complex arguments.
     """
-    src = Path(eom.__file__).read_text()
-    rhs_src = inspect.getsource(mech.rhs.py_func)
-    if _MATH_IMPORT not in src or "eom.mass_forcing(" not in rhs_src:
-        raise ConfigurationError("the generated multibody module changed its layout; "
-                                 "helilab.ident.mechanical.complex_rhs needs updating")
-    body = "\n\n".join([src.replace(_MATH_IMPORT, "from numpy import cos, sin"),
-                        inspect.getsource(mech.solve3.py_func),
-                        rhs_src.replace("eom.mass_forcing(",
-                                                                "mass_forcing(")])
-    module = render_module("helilab_mechcs", body)
-    return f"{module.__name__}:rhs"
+    return "helilab.plants.quanser3dof.mechanical:rhs"
 
 
 def model(base: MechanicalParams) -> gb.Model:

@@ -22,6 +22,7 @@ Part signatures (all ``numba.njit`` functions, arrays float64, outputs written i
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import importlib
 import importlib.util
@@ -257,17 +258,56 @@ def _split(ref: str) -> tuple[str, str]:
     return module, name
 
 
+def _module_file(mod: str) -> Path:
+    spec = importlib.util.find_spec(mod)
+    if spec is None or spec.origin is None:
+        raise ConfigurationError(f"cannot find module {mod!r} of a loop part")
+    return Path(spec.origin).resolve()
+
+
+def _helilab_imports(path: Path) -> set[str]:
+    """helilab modules imported by the source file ``path`` (any depth of the tree)."""
+    found: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_bytes())):
+        names: list[str] = []
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+        for name in names:
+            if name.split(".")[0] == "helilab" and _is_module(name):
+                found.add(name)
+    return found
+
+
+def _is_module(name: str) -> bool:
+    try:
+        return importlib.util.find_spec(name) is not None
+    except ModuleNotFoundError:  # "from package.module import function"
+        return False
+
+
 def _source_digest(modules: set[str]) -> str:
-    """Digest of the source of the part modules and of the helilab package."""
+    """Digest of the part modules and of every helilab module they import, transitively.
+
+    Numba does not invalidate a cached caller when a callee in another file changes, so
+    the kernel's name must change with the source of everything it may call; unrelated
+    files of the package are left out so that editing them recompiles nothing.
+    """
     h = hashlib.sha256(_TEMPLATE.encode())
+    seen: set[str] = set()
+    todo = set(modules) | {"helilab.sim.kernel"}
     files: set[Path] = set()
-    pkg_root = Path(__file__).resolve().parents[1]
-    files.update(pkg_root.rglob("*.py"))
-    for mod in modules:
-        spec = importlib.util.find_spec(mod)
-        if spec is None or spec.origin is None:
-            raise ConfigurationError(f"cannot find module {mod!r} of a loop part")
-        files.add(Path(spec.origin).resolve())
+    while todo:
+        mod = todo.pop()
+        if mod in seen:
+            continue
+        seen.add(mod)
+        path = _module_file(mod)
+        if path.suffix != ".py":
+            continue
+        files.add(path)
+        todo |= _helilab_imports(path) - seen
     for f in sorted(files):
         h.update(str(f.name).encode())
         h.update(f.read_bytes())

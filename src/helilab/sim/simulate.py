@@ -239,8 +239,15 @@ def simulate(loop: Loop, duration: float, x0: np.ndarray, xh0: np.ndarray | None
         t_bad = bad * options.dt
         state = np.concatenate([x, xh])
         if options.throw:
-            names = loop.state_names + tuple(f"xh{i}" for i in range(xh.size))
-            raise SimulationDiverged(t_bad, state, names if loop.state_names else None)
+            names = ((loop.state_names or tuple(f"x{i}" for i in range(x.size)))
+                     + tuple(f"xh{i}" for i in range(xh.size)))
+            # The last logged row before the failing step holds the last finite state.
+            k = (bad - 1) // options.log_every
+            last = np.concatenate([logs["x"][k], logs["xh"][k]])
+            reason = (f"non-finite state; last finite logged state at "
+                      f"t = {logs['t'][k]:.6f} s: "
+                      + ", ".join(f"{n}={v:.6g}" for n, v in zip(names, last, strict=True)))
+            raise SimulationDiverged(t_bad, state, names, reason=reason)
         status = "diverged"
         message = f"non-finite state at t = {t_bad:.6f} s"
         n_keep = max(0, (bad - 1) // options.log_every + 1)

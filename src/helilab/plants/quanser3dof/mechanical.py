@@ -34,18 +34,22 @@ class MechanicalParams(ParamSet):
     ``m1`` is not free: it follows from the balance constraint m1 = l2/l1 (m2 + m3).
     """
 
-    l1: float = param(0.52, "m", lo=0, open_lo=True, doc="elevation axis to counterweight", source=_REF)
-    l2: float = param(0.65, "m", lo=0, open_lo=True, doc="elevation axis to pitch axis", source=_REF)
+    l1: float = param(0.52, "m", lo=0, open_lo=True, doc="elevation axis to counterweight",
+                      source=_REF)
+    l2: float = param(0.65, "m", lo=0, open_lo=True, doc="elevation axis to pitch axis",
+                      source=_REF)
     l3: float = param(0.18, "m", lo=0, open_lo=True, doc="pitch axis to each rotor", source=_REF)
     d1: float = param(0.192, "m", lo=0, doc="counterweight below the arm axis", source=_REF)
     d2: float = param(0.00285, "m", lo=0, doc="rotors below the pitch axis", source=_REF)
-    m2: float = param(1.0033727676137207, "kg", lo=0, open_lo=True, doc="motor/propeller mass (total)", source=_REF)
+    m2: float = param(1.0033727676137207, "kg", lo=0, open_lo=True,
+                      doc="motor/propeller mass (total)", source=_REF)
     m3: float = param(0.7710900779248396, "kg", lo=0, doc="pitch-body mass", source=_REF)
     r_lambda: float = param(0.25, "N m s/rad", lo=0, doc="travel viscous friction", source=_REF)
     r_eps: float = param(0.05, "N m s/rad", lo=0, doc="elevation viscous friction", source=_REF)
     r_theta: float = param(0.0031, "N m s/rad", lo=0, doc="pitch viscous friction", source=_REF)
     k_gamma_f: float = param(-0.0676, "m", doc="rotor drag torque per unit thrust", source=_REF)
-    c: float = param(1.2722660985120242, "N", lo=0, open_lo=True, doc="force per unit scaled force", source=_REF)
+    c: float = param(1.2722660985120242, "N", lo=0, open_lo=True,
+                     doc="force per unit scaled force", source=_REF)
     g: float = param(9.81, "m/s^2", lo=0, open_lo=True, doc="gravity", source=_REF)
     k_lock: float = param(999.0, "N m/rad", lo=0, doc="lock spring stiffness", source=_REF)
     lock_lambda: float = param(0.0, "-", lo=0, hi=1, doc="1 locks travel with a spring")
