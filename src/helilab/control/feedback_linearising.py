@@ -79,13 +79,13 @@ def pack_fl(model: ControlModelParams, gains: FLGains) -> np.ndarray:
                             RESET_MODES[gains.theta_ref_reset], gains.reset_threshold]])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _recip(v):
     # pinv of a scalar: 0 instead of infinity (cos(eps) = 0), as the reference code.
     return 0.0 if v == 0.0 else 1.0 / v
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def fl_controller(t, xh, r, cs, p, u, aux):
     """Compute scaled forces ``u = [f1~, f2~]`` from the estimate ``xh`` and ``r = [l_r, e_r]``.
 

@@ -12,27 +12,27 @@ from numba import njit
 from helilab.errors import ConfigurationError
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def no_estimator_rhs(t, xh, y, u, p, dxh):
     """Continuous estimator that does nothing (keeps ``xh``)."""
     for i in range(dxh.size):
         dxh[i] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def no_estimator_update(t, w, y, u, p, xh):
     """Discrete estimator that does nothing."""
     return
 
 
 # ----------------------------------------------------------------------------- sensors
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def round_half_away(v):
     """Round to nearest integer, halves away from zero (MATLAB ``round``)."""
     return np.sign(v) * np.floor(np.abs(v) + 0.5)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def quantising_sensor(t, x, noise, p, y):
     """Measure states ``x[idx]``, add noise, quantise to ``q`` (``q = 0``: no quantiser).
 
@@ -57,7 +57,7 @@ def pack_quantising_sensor(indices: list[int], quanta: list[float]) -> np.ndarra
 
 
 # --------------------------------------------------------------------------- actuators
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def saturating_gain(u_cmd, p, u_sat, u_act):
     """Element-wise ``u_sat = clip(u_cmd, lo, hi)`` and ``u_act = gain * u_sat``.
 
@@ -87,7 +87,7 @@ def pack_saturating_gain(lo, hi, gain, n: int = 1) -> np.ndarray:
 
 
 # -------------------------------------------------------------------------- references
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def staircase_reference(t, p, r):
     """Piecewise-constant reference: ``r = v_k`` for the last breakpoint ``t_k <= t``.
 
@@ -116,7 +116,7 @@ def pack_staircase(times, values) -> np.ndarray:
 
 
 # -------------------------------------------------------------------------- estimators
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def high_gain_observer_rhs(t, xh, y, u, p, dxh):
     """Model-free high-gain observer of ``n`` double integrators (eq. (24) of seed 000).
 
@@ -131,7 +131,7 @@ def high_gain_observer_rhs(t, xh, y, u, p, dxh):
         dxh[n + i] = p[n + i] * e
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def discrete_lti_estimator(t, w, y, u, p, xh):
     """Discrete LTI estimator driven by ``[y; u]``: ``xh = C w + D s``, ``w <- A w + B s``.
 
@@ -179,7 +179,7 @@ def pack_discrete_lti(A, B, C, D) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------- controllers
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def input_playback(t, xh, r, cs, p, u, aux):
     """Open-loop 'controller' replaying a zero-order-held input table.
 

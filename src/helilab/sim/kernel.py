@@ -89,7 +89,7 @@ EST_CONT = 1
 EST_DISC = 2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _deriv(t, x, xh, noise, u, pp, ps, pe, est_kind, dx, dxh, y):
     plant(t, x, u, pp, dx)
     if est_kind == EST_CONT:
@@ -97,7 +97,7 @@ def _deriv(t, x, xh, noise, u, pp, ps, pe, est_kind, dx, dxh, y):
         estimator_rhs(t, xh, y, u, pe, dxh)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _step(t, h, x, xh, noise, u, pp, ps, pe, est_kind, method, ny, w):
     # w: the 11 work vectors allocated once per run (no slicing per step):
     # k1x..k4x (nx), k1h..k4h (nh), xs (nx), hs (nh), y (ny)
@@ -149,7 +149,7 @@ def _work(nx, nh, ny):
             np.zeros(nh), np.zeros(nh), np.zeros(nh), np.zeros(nx), np.zeros(nh), np.zeros(ny))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _finite(x):
     s = 0.0
     for i in range(x.size):
@@ -157,14 +157,14 @@ def _finite(x):
     return np.isfinite(s)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _put(out, k, v):
     # out[k, :] = v without creating a view
     for i in range(v.size):
         out[k, i] = v[i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _noise_row(noise, n, nrow):
     # Copy noise row n (the last row beyond the end) into nrow; False when nothing changed.
     n_noise = noise.shape[0]
@@ -173,7 +173,7 @@ def _noise_row(noise, n, nrow):
         nrow[i] = noise[j, i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _tick(n, t, x, xh, w_est, cs, ps, pe, pc, pr, pa, nrow, ctrl_every, ctrl_first, est_kind,
           controlled, u_cmd, u_sat, u_act, aux, r, y):
     # What happens at t_n before the plant advances: the reference and, on a controller
@@ -191,7 +191,7 @@ def _tick(n, t, x, xh, w_est, cs, ps, pe, pc, pr, pa, nrow, ctrl_every, ctrl_fir
         actuator(u_cmd, pa, u_sat, u_act)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, error_model="numpy")
 def _loop(x, xh, w_est, cs, pp, ps, pe, pc, pr, pa, noise, h, n0, n_steps, ctrl_every,
           ctrl_first, est_kind, method, ny, log_every, u_cmd, u_sat, u_act, aux, r,
           out_t, out_x, out_xh, out_r, out_ucmd, out_usat, out_uact, out_aux, controlled,

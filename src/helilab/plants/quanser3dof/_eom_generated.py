@@ -40,7 +40,8 @@ def kernel_vector(values):
     return np.concatenate([values, np.array(derived)])
 
 
-@njit(cache=True, inline='always')  # inlined into rhs: no call overhead per stage
+# inlined into rhs: no call overhead per stage; numpy error model: no zero checks
+@njit(cache=True, inline='always', error_model='numpy')
 def mass_forcing(x, f, p):
     """Unique entries of M(q) and the forcing F(q, qdot, f), with M qddot = F.
 

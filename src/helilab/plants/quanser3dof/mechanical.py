@@ -105,7 +105,7 @@ def mechanical_params(name: str = "reference-code") -> MechanicalParams:
     return PARAM_SETS[name]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def solve3(m00, m01, m02, m11, m12, m22, f0, f1, f2):
     """Solve the symmetric positive definite 3x3 system ``M a = F`` (adjugate, scalars).
 
@@ -122,7 +122,7 @@ def solve3(m00, m01, m02, m11, m12, m22, f0, f1, f2):
             (c02 * f0 + c12 * f1 + c22 * f2) * inv)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rhs(t, x, u, p, dx):
     """State derivative of the mechanical model; ``u`` = thrusts [N], ``p`` = ``to_kernel()``."""
     m00, m01, m02, m11, m12, m22, f0, f1, f2 = eom.mass_forcing(x, u, p)
