@@ -24,7 +24,7 @@ app.add_typer(identify_app, name="identify")
 app.add_typer(lab_app, name="lab")
 lab_app.add_typer(generate_app, name="generate")
 
-err_console = Console(stderr=True)
+err_console = Console(stderr=True, soft_wrap=True)  # messages stay greppable, unwrapped
 
 # Command modules; each one owns its commands.
 _COMMAND_MODULES = (

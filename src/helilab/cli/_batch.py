@@ -13,7 +13,7 @@ from rich.table import Table
 from helilab.cli import app, fail
 from helilab.errors import HelilabError
 
-console = Console()
+console = Console(soft_wrap=True)
 
 
 @app.command("montecarlo")

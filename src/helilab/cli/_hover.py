@@ -17,7 +17,7 @@ from helilab.cli import app, err_console, fail, generate_app, identify_app
 from helilab.errors import HelilabError
 from helilab.scenarios import metrics_json
 
-console = Console()
+console = Console(soft_wrap=True)
 compare_app = typer.Typer(help="Compare identification methods at equal budgets.",
                           no_args_is_help=True)
 app.add_typer(compare_app, name="identify-compare")

@@ -12,7 +12,7 @@ from rich.console import Console
 from helilab.cli import fail, generate_app, identify_app
 from helilab.errors import HelilabError
 
-console = Console()
+console = Console(soft_wrap=True)
 _MODELS = ("thrust-map", "control", "mechanical")
 
 

@@ -12,7 +12,7 @@ from rich.table import Table
 from helilab import scenarios as registry
 from helilab.cli import app
 
-console = Console()
+console = Console(soft_wrap=True)
 
 
 @app.command("scenarios")

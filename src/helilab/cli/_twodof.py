@@ -16,7 +16,7 @@ from helilab.cli._twodof_ident import guard  # also attaches identify motor|thru
 from helilab.errors import ConfigurationError
 from helilab.scenarios import metrics_json
 
-console = Console()
+console = Console(soft_wrap=True)
 twodof_app = typer.Typer(help="2-DOF pitch/yaw helicopter: parameter sets, derived "
                               "quantities, linear model.", no_args_is_help=True)
 app.add_typer(twodof_app, name="twodof")

@@ -16,7 +16,7 @@ from helilab.cli import fail, identify_app
 from helilab.errors import ConfigurationError, DataError, HelilabError
 from helilab.scenarios import metrics_json
 
-console = Console()
+console = Console(soft_wrap=True)
 _OMEGA = {"rad/s": 1.0, "rpm": 2 * np.pi / 60.0, "hz": 2 * np.pi}
 _FORCE = {"n": 1.0, "gf": 9.80665e-3, "kgf": 9.80665}
 
