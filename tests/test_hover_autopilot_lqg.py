@@ -21,15 +21,31 @@ def design():
 
 
 def test_lqr_gain_solves_the_discrete_riccati_equation(design):
-    W = lqg.LQGWeights().matrices()
+    """The prescribed-stability LQR is the plain DARE solution on Ad/rho, Bd/rho."""
+    w = lqg.LQGWeights()
+    W = w.matrices()
+    Ad, Bd = zoh(*combined_matrices(raptor90), DT)
+    rho = np.exp(-w.decay_rate * DT)
+    As, Bs = Ad / rho, Bd / rho
+    P = scipy.linalg.solve_discrete_are(As, Bs, W["Q"], W["R"])
+    K = np.linalg.solve(W["R"] + Bs.T @ P @ Bs, Bs.T @ P @ As)
+    np.testing.assert_allclose(design.K, K, rtol=1e-6, atol=1e-9)
+    cl = np.linalg.eigvals(Ad - Bd @ design.K)
+    assert w.decay_rate > 0 and np.abs(cl).max() < rho  # every pole decays faster than rho^k
+    np.testing.assert_allclose(np.sort_complex(cl), np.sort_complex(design.closed_loop_poles),
+                               atol=1e-8)
+    assert design.continuous_poles().real.max() < -w.decay_rate
+
+
+def test_zero_decay_rate_is_the_plain_lqr():
+    w = lqg.LQGWeights(decay_rate=0.0)
+    W = w.matrices()
     Ad, Bd = zoh(*combined_matrices(raptor90), DT)
     P = scipy.linalg.solve_discrete_are(Ad, Bd, W["Q"], W["R"])
     K = np.linalg.solve(W["R"] + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
-    np.testing.assert_allclose(design.K, K, rtol=1e-6, atol=1e-9)
-    cl = np.linalg.eigvals(Ad - Bd @ design.K)
-    assert np.abs(cl).max() < 1.0
-    np.testing.assert_allclose(np.sort_complex(cl), np.sort_complex(design.closed_loop_poles),
-                               atol=1e-8)
+    np.testing.assert_allclose(lqg.design_lqg(raptor90, w).K, K, rtol=1e-6, atol=1e-9)
+    slow = lqg.design_lqg(raptor90, w).continuous_poles().real.max()
+    assert -1.9 < slow < -1.7  # plain LQR: the mirror image of the RHP zero near +1.8
 
 
 def test_kalman_gain_is_the_filtered_steady_state_gain(design):
@@ -60,6 +76,8 @@ def test_navigation_gain_matches_dlqe():
     ({"q": [1.0] * 5}, "11 diagonal"),
     ({"q_int": [1.0, 1.0, -2.0, 1.0]}, "q_int"),
     ({"r": [1.0, np.nan, 1.0, 1.0]}, "finite"),
+    ({"decay_rate": -0.1}, "decay_rate"),
+    ({"decay_rate": float("inf")}, "decay_rate"),
 ])
 def test_bad_weights_are_rejected(kw, match):
     with pytest.raises(ConfigurationError, match=match):
@@ -132,7 +150,10 @@ def test_estimator_recovers_the_unmeasured_states():
     z[[6, 7, 10]] = [0.02, -0.03, 0.05]  # a_s, b_s, r_rfb unknown to the filter
     rng = np.random.default_rng(1)
     u = np.zeros(4)
-    for _ in range(500):
+    slowest = np.abs(d.estimator_poles).max()
+    n = 1500
+    assert 0.05 * slowest**n < 1e-6  # the error bound the filter's poles promise
+    for _ in range(n):
         z = Ad @ z + Bd @ u  # plant step with the held input, then measure
         x = np.zeros(hf.NX)
         x[hf.LIN_INDEX] = z

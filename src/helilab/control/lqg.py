@@ -115,12 +115,12 @@ class LQGWeights:
         pole satisfies ``|z| < rho`` (continuous ``Re s < -decay_rate``); 0 is the plain LQR.
     """
 
-    q: Any = (900.0, 200.0, 0.3, 0.1, 7.0, 2.0, 1.0, 0.5, 90.0, 10.0, 0.0)
-    r: Any = (1.5, 7.0, 10.0, 10.0)
+    q: Any = (800.0, 460.0, 0.066, 0.016, 33.0, 12.0, 2.7, 5.2, 90.0, 10.0, 0.0)
+    r: Any = (1.5, 6.9, 10.0, 10.0)
     q_int: Any = (2.0, 0.5, 10.0, 1.0)
-    input_noise: Any = (0.02, 0.02, 0.02, 0.02)
-    accel_noise: Any = (0.2, 0.2, 0.2)
-    decay_rate: float = 0.0
+    input_noise: Any = (0.006, 0.006, 0.006, 0.006)
+    accel_noise: Any = (0.13, 0.13, 0.13)
+    decay_rate: float = 0.38
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> LQGWeights:
@@ -239,11 +239,14 @@ def design_lqg(params: HoverParams, weights: LQGWeights = LQGWeights(), *, dt: f
         Ad_a = np.block([[Ad, np.zeros((NLIN, 4))], [dt * Cz, np.eye(4)]])
         Bd_a = np.vstack([Bd, np.zeros((4, NU))])
         Qa = np.block([[W["Q"], np.zeros((NLIN, 4))], [np.zeros((4, NLIN)), W["Qi"]]])
-    rho = math.exp(-weights.decay_rate * dt)  # prescribed degree of stability
-    _require_stabilisable(Ad_a / rho, Bd_a / rho, "the hover model with integral action"
+    # prescribed degree of stability on the plant's modes (the integrators are not scaled)
+    scale = np.ones(Ad_a.shape[0])
+    scale[:NLIN] = math.exp(weights.decay_rate * dt)
+    As, Bs = Ad_a * scale[:, None], Bd_a * scale[:, None]
+    _require_stabilisable(As, Bs, "the hover model with integral action"
                           if integral else "the hover model with this decay_rate")
     try:
-        Kall, _, _ = ct.dlqr(Ad_a / rho, Bd_a / rho, Qa, W["R"])
+        Kall, _, _ = ct.dlqr(As, Bs, Qa, W["R"])
         cl = np.linalg.eigvals(Ad_a - Bd_a @ np.asarray(Kall))
         E = np.zeros((NLIN, 3))
         E[[LIN_NAMES.index(n) for n in ("u", "v", "w")], [0, 1, 2]] = 1.0
