@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -67,13 +68,14 @@ def run_variant(cfg: H.AutopilotConfig, seeds: range) -> tuple[np.ndarray, list[
     return np.array(rows, dtype=float), failed, diverged
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> dict[str, tuple[int, int, int]]:
+    """Run the example; returns ``{variant: (flights meeting all criteria, flights, diverged)}``."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     quick = bool(os.environ.get("HELILAB_TEST_EXAMPLES"))  # test runs: one seed
     ap.add_argument("--seeds", type=int, default=1 if quick else 3)
     ap.add_argument("--first", type=int, default=0, help="first seed")
     ap.add_argument("--out", type=Path, default=Path("runs") / "hover-polyline-example")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     res = scenarios.run("hover-polyline", mismatch=0.1, seed=1)
     res.write(args.out)
     print(f"one flight written to {args.out}:")
@@ -83,12 +85,17 @@ def main() -> None:
     print(f"\nseeds {seeds.start}..{seeds.stop - 1}, noise on, 10 % mismatch: median (worst)")
     print("| variant | " + " | ".join(COLUMNS) + " | all criteria | diverged |")
     print("|---" * (len(COLUMNS) + 3) + "|")
+    summary = {}
     for name, (plan, kw) in VARIANTS.items():
         vals, failed, diverged = run_variant(variant_config(plan, **kw), seeds)
-        cells = [f"{np.nanmedian(v):.2f} ({np.nanmax(v):.2f})" for v in vals.T]
+        with warnings.catch_warnings():  # a column of diverged flights only is all NaN
+            warnings.simplefilter("ignore", RuntimeWarning)
+            cells = [f"{np.nanmedian(v):.2f} ({np.nanmax(v):.2f})" for v in vals.T]
         print(f"| {name} | " + " | ".join(cells)
               + f" | {len(vals) - len(failed)}/{len(vals)} | {len(diverged)} |")
         print(f"<!-- failing seeds: {failed} -->")
+        summary[name] = (len(vals) - len(failed), len(vals), len(diverged))
+    return summary
 
 
 if __name__ == "__main__":

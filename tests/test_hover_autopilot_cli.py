@@ -165,3 +165,18 @@ def test_bad_input_exits_with_code_2(tmp_path, case, monkeypatch, capsys):
     assert exc.value.code == 2
     assert message in " ".join(capsys.readouterr().err.split())
     assert not (tmp_path / "o" / "trajectory.csv").exists()
+
+
+def test_example_script_runs_headless(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "hover_autopilot.py"
+    spec = importlib.util.spec_from_file_location("hover_autopilot_example", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    summary = module.main(["--out", str(tmp_path), "--seeds", "1", "--first", "1"])
+    assert len(summary) == len(module.VARIANTS)
+    assert summary["paper generator, plain LQG (hover-polyline)"] == (1, 1, 0)  # seed 1
+    assert (tmp_path / "horizontal_track.png").stat().st_size > 10_000
+    assert json.loads((tmp_path / "metrics.json").read_text())["seed"] == 1

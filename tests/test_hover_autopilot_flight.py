@@ -82,17 +82,28 @@ def test_waypoint_switch_resets_the_horizontal_integrators():
     assert kept[3] == pytest.approx(0.7, abs=2e-3) and kept[4] == pytest.approx(-0.4, abs=2e-3)
 
 
-def test_each_corner_is_reached_slow_and_close(nominal):
-    df = nominal.trajectory
-    plan = nominal.config.plan
+def _switch_rows(flight):
+    """The log rows of the ticks that started legs C-D, D-E, E-F and F-G."""
+    df = flight.trajectory
     leg = df["leg"].to_numpy()
     switch = np.nonzero((np.diff(leg) == 1) & (df["mode"].to_numpy()[1:] == ap.POLYLINE))[0]
-    assert switch.size == len(plan.waypoints) - 2  # C, D, E, F
-    for k, i in enumerate(switch):
-        row = df.iloc[i + 1]  # the tick that switched
-        corner = plan.points[k + 1]
+    return df.iloc[switch + 1]
+
+
+def test_each_corner_is_reached_slow_and_close(nominal):
+    plan = nominal.config.plan
+    rows = _switch_rows(nominal)
+    assert len(rows) == len(plan.waypoints) - 2  # C, D, E, F
+    for corner, (_, row) in zip(plan.points[1:-1], rows.iterrows(), strict=True):
         dist = np.hypot(row["hat_p_x"] - corner[0], row["hat_p_y"] - corner[1])
         assert dist < plan.arrive_radius and np.hypot(row["hat_u"], row["hat_v"]) < 0.3
+    # without the stop rule the first corner is taken at speed: the 2.8 m/s step
+    fast = H.fly(H.AutopilotConfig(plan=ap.default_flight_plan(stop_at_waypoints=False)),
+                 noise=False)
+    first = _switch_rows(fast).iloc[0]
+    assert np.hypot(first["hat_u"], first["hat_v"]) > 1.5
+    assert fast.metrics["corner_overshoot_per_corner_m"]["C"] > (
+        nominal.metrics["corner_overshoot_per_corner_m"]["C"])
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

@@ -5,10 +5,12 @@ The regulator is designed on the combined 11-state hover model ``[x_hor, x_ver]`
 inputs ``[u_lat, u_lon, u_m, u_t]``), discretised by exact zero-order hold at the 50 Hz
 control rate:
 
-* LQR: ``python-control dlqr`` with the weights of :class:`LQGWeights`; optionally with
-  integral action on the velocity and yaw-rate errors (an LQI design on the augmented
-  model) and with the trim feed-forward of :func:`helilab.plants.hover_flight.
-  feedforward_matrices` (both are the paper's future work);
+* LQR: ``python-control dlqr`` with the weights of :class:`LQGWeights`, with a
+  prescribed degree of stability (``decay_rate``: the design model is sped up by
+  ``exp(decay_rate dt)``); optionally with integral action on the velocity and yaw-rate
+  errors (an LQI design on the augmented model) and with the trim feed-forward of
+  :func:`helilab.plants.hover_flight.feedforward_matrices` (both are the paper's future
+  work);
 * Kalman filter: ``python-control dlqe`` for the same model, measuring ``u, v, theta,
   phi, q, p, w, r`` and estimating the unmeasured ``a_s, b_s, r_rfb``; it runs in the
   filtered ("current estimator") form, ``M = Ad^-1 L``, so every estimate uses the newest
@@ -113,6 +115,8 @@ class LQGWeights:
         Prescribed degree of stability of the LQR [1/s]: the regulator is designed on
         ``Ad / rho``, ``Bd / rho`` with ``rho = exp(-decay_rate dt)``, so every closed-loop
         pole satisfies ``|z| < rho`` (continuous ``Re s < -decay_rate``); 0 is the plain LQR.
+        With integral action only the 11 plant rows are scaled, not the integrators (a
+        uniform shift makes the integral action too fast), and the bound does not hold.
     """
 
     q: Any = (800.0, 460.0, 0.066, 0.016, 33.0, 12.0, 2.7, 5.2, 90.0, 10.0, 0.0)

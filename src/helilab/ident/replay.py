@@ -22,9 +22,7 @@ from __future__ import annotations
 import hashlib
 import importlib
 import importlib.util
-import os
 import sys
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,7 +32,7 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from helilab.errors import ConfigurationError, SimulationDiverged
-from helilab.sim.kernel import cache_dir
+from helilab.sim.kernel import load_generated
 
 #: Complex-step size: far below rounding of any physical quantity.
 CS_STEP = 1e-20
@@ -139,19 +137,7 @@ def render_module(prefix: str, source: str) -> ModuleType:
     name = f"{prefix}_{_digest(source, [])}"
     if name in sys.modules:
         return sys.modules[name]
-    folder = cache_dir()
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{name}.py"
-    if not path.exists() or path.read_text() != source:
-        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
-        with os.fdopen(fd, "w") as fh:
-            fh.write(source)
-        os.replace(tmp, path)  # atomic: parallel processes may render the same module
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_generated(name, source)
 
 
 def replay_kernel(rhs: str, gain_index: int = -1) -> ModuleType:

@@ -350,11 +350,21 @@ def compile_loop(spec: LoopSpec) -> ModuleType:
     imports = "\n".join(f"from {m} import {n} as _{role}_part\n{role} = rejit(_{role}_part)"
                         for role, (m, n) in ((r, _split(v)) for r, v in parts.items()))
     source = _TEMPLATE.format(header=header, imports=imports)
+    module = load_generated(mod_name, source)
+    _LOADED[spec] = module
+    return module
+
+
+def load_generated(mod_name: str, source: str) -> ModuleType:
+    """Write ``source`` as ``<cache>/<mod_name>.py`` (atomically) and import it.
+
+    A real file lets numba cache the module's functions on disk; the atomic replace lets
+    parallel workers render the same module at once.
+    """
     folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{mod_name}.py"
     if not path.exists() or path.read_text() != source:
-        # Atomic write: parallel workers may render the same kernel at once.
         fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
         with os.fdopen(fd, "w") as fh:
             fh.write(source)
@@ -363,7 +373,6 @@ def compile_loop(spec: LoopSpec) -> ModuleType:
     module = importlib.util.module_from_spec(spec_obj)
     sys.modules[mod_name] = module
     spec_obj.loader.exec_module(module)
-    _LOADED[spec] = module
     return module
 
 
