@@ -30,7 +30,7 @@ _BATCH_TEMPLATE = '''\
 import numpy as np
 from numba import njit
 
-from {kernel} import (EST_DISC, EST_NONE, _finite, _put, _step, _tick, actuator,
+from {kernel} import (EST_DISC, EST_NONE, _finite, _log, _step, _tick, actuator,
                       estimator_update, sensor)
 from {metric_module} import {metric_name} as _metric_part
 from helilab.sim.kernel import rejit
@@ -57,13 +57,7 @@ def _one(x, xh, w_est, cs, pp, ps, pe, pc, pr, pa, pm, m, h, n_steps, ctrl_every
         metric_update(t, x, xh, r, u_cmd, u_sat, u_act, aux, pm, m)
         k = n // log_every
         if n % log_every == 0 and k < n_log:
-            _put(ox, k, x)
-            _put(oxh, k, xh)
-            _put(orr, k, r)
-            _put(ouc, k, u_cmd)
-            _put(ous, k, u_sat)
-            _put(oua, k, u_act)
-            _put(oaux, k, aux)
+            _log(k, x, xh, r, u_cmd, u_sat, u_act, aux, ox, oxh, orr, ouc, ous, oua, oaux)
         if n == n_steps:
             break
         _step(t, h, x, xh, nrow, u_act, pp, ps, pe, est_kind, method, ny, w)

@@ -165,6 +165,18 @@ def _put(out, k, v):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _log(k, x, xh, r, u_cmd, u_sat, u_act, aux, ox, oxh, orr, ouc, ous, oua, oaux):
+    # Row k of every logged signal (shared by the single-run and batch loops)
+    _put(ox, k, x)
+    _put(oxh, k, xh)
+    _put(orr, k, r)
+    _put(ouc, k, u_cmd)
+    _put(ous, k, u_sat)
+    _put(oua, k, u_act)
+    _put(oaux, k, aux)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _noise_row(noise, n, nrow):
     # Copy noise row n (the last row beyond the end) into nrow; False when nothing changed.
     n_noise = noise.shape[0]
@@ -210,13 +222,8 @@ def _loop(x, xh, w_est, cs, pp, ps, pe, pc, pr, pa, noise, h, n0, n_steps, ctrl_
         k_log = n // log_every
         if n % log_every == 0 and k_log < out_t.size:
             out_t[k_log] = t
-            _put(out_x, k_log, x)
-            _put(out_xh, k_log, xh)
-            _put(out_r, k_log, r)
-            _put(out_ucmd, k_log, u_cmd)
-            _put(out_usat, k_log, u_sat)
-            _put(out_uact, k_log, u_act)
-            _put(out_aux, k_log, aux)
+            _log(k_log, x, xh, r, u_cmd, u_sat, u_act, aux, out_x, out_xh, out_r, out_ucmd,
+                 out_usat, out_uact, out_aux)
         if n == n0 + n_steps:
             break
         _step(t, h, x, xh, nrow, u_act, pp, ps, pe, est_kind, method, ny, w)
