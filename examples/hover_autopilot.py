@@ -23,7 +23,10 @@ import numpy as np
 
 from helilab import scenarios
 from helilab.control.hover_autopilot import default_flight_plan
+from helilab.control.hover_robustness import flyable_by_linear_autopilot
+from helilab.control.lqg import LQGWeights
 from helilab.errors import SimulationDiverged
+from helilab.plants.hover import raptor90
 from helilab.scenarios import hover as H
 
 #: Variant name -> (plan changes, AutopilotConfig changes).
@@ -34,6 +37,10 @@ VARIANTS = {
     "paper generator, LQG + feed-forward (hover-polyline-ff)": ({}, {"feedforward": True}),
     "paper generator, LQG + ff + integral": ({}, {"feedforward": True, "integral": True}),
     "smooth generator, plain LQG (hover-polyline-smooth)": ({"generator": "smooth"}, {}),
+    "paper generator, offset-free LQG": (
+        {}, {"weights": LQGWeights(disturbance_noise=(0.03, 0.03, 0.03))}),
+    "smooth generator, offset-free LQG": (
+        {"generator": "smooth"}, {"weights": LQGWeights(disturbance_noise=(0.03, 0.03, 0.03))}),
 }
 COLUMNS = ("hover_circle_diameter_m", "cross_track_rms_m", "corner_overshoot_m",
            "touchdown_speed_m_s", "saturation_fraction")
@@ -82,17 +89,22 @@ def main(argv: list[str] | None = None) -> dict[str, tuple[int, int, int]]:
     for key in COLUMNS:
         print(f"  {key} = {res.metrics[key]:.3f}")
     seeds = range(args.first, args.first + args.seeds)
-    print(f"\nseeds {seeds.start}..{seeds.stop - 1}, noise on, 10 % mismatch: median (worst)")
-    print("| variant | " + " | ".join(COLUMNS) + " | all criteria | diverged |")
-    print("|---" * (len(COLUMNS) + 3) + "|")
+    unflyable = [s for s in seeds if not flyable_by_linear_autopilot(
+        raptor90, H.mismatched_plant(raptor90, 0.1, s))]
+    print(f"\nseeds {seeds.start}..{seeds.stop - 1}, noise on, 10 % mismatch: median (worst); "
+          f"{len(unflyable)} draw(s) no linear autopilot can fly: {unflyable}")
+    print("| variant | " + " | ".join(COLUMNS) + " | all criteria | of the flyable | diverged |")
+    print("|---" * (len(COLUMNS) + 4) + "|")
     summary = {}
     for name, (plan, kw) in VARIANTS.items():
         vals, failed, diverged = run_variant(variant_config(plan, **kw), seeds)
         with warnings.catch_warnings():  # a column of diverged flights only is all NaN
             warnings.simplefilter("ignore", RuntimeWarning)
             cells = [f"{np.nanmedian(v):.2f} ({np.nanmax(v):.2f})" for v in vals.T]
+        n_fly = len(vals) - len(unflyable)
+        ok_fly = n_fly - len(set(failed) - set(unflyable))
         print(f"| {name} | " + " | ".join(cells)
-              + f" | {len(vals) - len(failed)}/{len(vals)} | {len(diverged)} |")
+              + f" | {len(vals) - len(failed)}/{len(vals)} | {ok_fly}/{n_fly} | {len(diverged)} |")
         print(f"<!-- failing seeds: {failed} -->")
         summary[name] = (len(vals) - len(failed), len(vals), len(diverged))
     return summary

@@ -180,3 +180,24 @@ def test_example_script_runs_headless(tmp_path):
     assert summary["paper generator, plain LQG (hover-polyline)"] == (1, 1, 0)  # seed 1
     assert (tmp_path / "horizontal_track.png").stat().st_size > 10_000
     assert json.loads((tmp_path / "metrics.json").read_text())["seed"] == 1
+
+
+def test_unflyable_draw_and_offset_free_config_through_the_cli(tmp_path):
+    """Seed 68 draws a plant no linear autopilot can fly: exit 2 with the reason; an
+    offset-free [lqg] table flies and reports the robustness checks."""
+    proc = _run(["run", "hover-polyline", "--out", str(tmp_path / "a"), "--seed", "68",
+                 "--mismatch", "0.1"])
+    assert proc.returncode == 2
+    assert "no linear autopilot designed on that model can fly it" in proc.stderr
+    cfg = tmp_path / "free.toml"
+    cfg.write_text("[lqg]\ndisturbance_noise = [0.03, 0.03, 0.03]\n")
+    proc = _run(["run", "hover-polyline", "--out", str(tmp_path / "b"), "--json", "--seed",
+                 "3", "--mismatch", "0.1", "--config", str(cfg), "--no-figures"])
+    assert proc.returncode == 0, proc.stderr
+    m = json.loads(proc.stdout)
+    assert m["linearly_flyable"] is True and m["true_loop_max_real_1_s"] < 0
+    df = pd.read_csv(tmp_path / "b" / "trajectory.csv")
+    assert df["hat_d_u"].abs().max() > 0  # the disturbance estimates are logged
+    cfg.write_text("[lqg]\ndisturbance_noise = [-1, 0, 0]\n")
+    proc = _run(["run", "hover-polyline", "--out", str(tmp_path / "c"), "--config", str(cfg)])
+    assert proc.returncode == 2 and "disturbance_noise" in proc.stderr

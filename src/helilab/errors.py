@@ -59,6 +59,8 @@ class SimulationDiverged(HelilabError, RuntimeError):
         super().__init__(f"simulation diverged at t = {t:.6f} s ({reason}): {body}")
         self.t = t
         self.state = state
+        self.names = None if names is None else tuple(names)
+        self.reason = reason
 
 
 class HardwareError(HelilabError, OSError):

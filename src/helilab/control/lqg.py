@@ -15,6 +15,10 @@ control rate:
   phi, q, p, w, r`` and estimating the unmeasured ``a_s, b_s, r_rfb``; it runs in the
   filtered ("current estimator") form, ``M = Ad^-1 L``, so every estimate uses the newest
   measurement;
+* optionally (``disturbance_noise > 0``, ours) offset-free: the filter also estimates
+  three constant accelerations on ``du/dt, dv/dt, dw/dt`` and the law compensates them
+  with :func:`~helilab.plants.hover_flight.disturbance_matrices` (a steady wind no longer
+  biases the velocity estimate and no longer has to be held by the PI integrators);
 * a navigation filter for position and heading (not part of the linear model): per axis a
   steady-state Kalman filter of a random walk driven by the estimated velocity
   (eq. (5)) or yaw rate (eq. (4)).
@@ -38,11 +42,13 @@ from typing import Any
 
 import control as ct
 import numpy as np
+import scipy.linalg
 from numba import njit
 
 from helilab.errors import ConfigurationError
 from helilab.plants.hover import G, HoverParams, combined_matrices, zoh
 from helilab.plants.hover_flight import (
+    DISTURBANCE_LIN,
     LIN_INDEX,
     LIN_NAMES,
     MEAS_NAMES,
@@ -50,6 +56,7 @@ from helilab.plants.hover_flight import (
     NU,
     NX,
     SensorNoise,
+    disturbance_matrices,
     euler_rates,
     feedforward_matrices,
     rotation_tuple,
@@ -63,6 +70,10 @@ NKF = len(KF_OUTPUTS)
 #: Reference channels of the inner loop (and of the integral action).
 REF_NAMES = ("u", "v", "w", "r")
 _REF_LIN = [LIN_NAMES.index(n) for n in REF_NAMES]
+#: Disturbance states of the Kalman filter: constant accelerations on du/dt, dv/dt, dw/dt.
+ND = len(DISTURBANCE_LIN)
+#: Largest number of filter states (11 model states + ND disturbances).
+NF_MAX = NLIN + ND
 
 
 def _matrix(value: Any, n: int, name: str) -> np.ndarray:
@@ -111,6 +122,12 @@ class LQGWeights:
         Kalman process noise RMS at the actuators (normalised units).
     accel_noise : sequence of 3
         Kalman process noise RMS on ``du/dt, dv/dt, dw/dt`` [m/s^2] (gusts, model error).
+    disturbance_noise : sequence of 3
+        RMS change per control period [m/s^2] of the filter's three constant-acceleration
+        disturbance states on ``du/dt, dv/dt, dw/dt``; non-zero values make the LQG
+        offset-free (a steady wind or model error is estimated as a disturbance, instead of
+        biasing the velocity estimate, and compensated by the law); all zeros (default)
+        drops the disturbance states: the paper's filter.
     decay_rate : float
         Prescribed degree of stability of the LQR [1/s]: the regulator is designed on
         ``Ad / rho``, ``Bd / rho`` with ``rho = exp(-decay_rate dt)``, so every closed-loop
@@ -124,6 +141,7 @@ class LQGWeights:
     q_int: Any = (2.0, 0.5, 10.0, 1.0)
     input_noise: Any = (0.006, 0.006, 0.006, 0.006)
     accel_noise: Any = (0.13, 0.13, 0.13)
+    disturbance_noise: Any = (0.0, 0.0, 0.0)
     decay_rate: float = 0.38
 
     @classmethod
@@ -137,11 +155,18 @@ class LQGWeights:
         return cls(**d)
 
     def matrices(self) -> dict[str, np.ndarray]:
-        """Validated ``Q (11x11), R (4x4), Qi (4x4), Wn (7x7)`` (raises on bad weights)."""
+        """Validated ``Q (11x11), R (4x4), Qi (4x4), Wn (7x7), Wd (3x3)`` (raises on bad ones)."""
         noise = np.concatenate([np.ravel(self.input_noise), np.ravel(self.accel_noise)])
         if noise.size != 7 or not np.all(np.isfinite(noise)) or np.any(noise < 0):
             raise ConfigurationError("input_noise (4) and accel_noise (3) must be finite RMS "
                                      f">= 0, got {self.input_noise}, {self.accel_noise}")
+        try:
+            dist = np.ravel(np.asarray(self.disturbance_noise, dtype=float))
+        except (TypeError, ValueError):
+            dist = np.array([np.nan])
+        if dist.size != ND or not np.all(np.isfinite(dist)) or np.any(dist < 0):
+            raise ConfigurationError(f"disturbance_noise must be {ND} finite RMS >= 0, got "
+                                     f"{self.disturbance_noise}")
         a = self.decay_rate
         if isinstance(a, bool) or not (isinstance(a, int | float) and math.isfinite(a)
                                        and 0.0 <= a <= 20.0):
@@ -149,7 +174,7 @@ class LQGWeights:
         return {"Q": check_weight(self.q, NLIN, "q", definite=False),
                 "R": check_weight(self.r, NU, "r", definite=True),
                 "Qi": check_weight(self.q_int, 4, "q_int", definite=False),
-                "Wn": np.diag(noise**2)}
+                "Wn": np.diag(noise**2), "Wd": np.diag(dist**2)}
 
 
 @dataclass(frozen=True)
@@ -162,10 +187,19 @@ class LQGDesign:
         State feedback. ``Ki`` (4, 4): integral gains (zeros without integral action).
     Mx, Mu : ndarray (11, 4), (4, 4)
         Reference-to-state target and feed-forward maps (see the module docstring).
-    M : ndarray (11, 8)
-        Filtered-form Kalman gain on :data:`KF_OUTPUTS`.
-    Ad, Bd : ndarray
-        ZOH model at ``dt`` used by the filter.
+    Nx, Nu : ndarray (11, 3), (4, 3)
+        Disturbance compensation of the offset-free filter: the law regulates to
+        ``Mx ref + Nx d_hat`` and adds ``Nu d_hat``
+        (:func:`~helilab.plants.hover_flight.disturbance_matrices`); zeros without
+        disturbance states.
+    M : ndarray (nf, 8)
+        Filtered-form Kalman gain of the ``nf`` filter states (the 11 model states, then the
+        disturbance states, if any) on :data:`KF_OUTPUTS`.
+    Ad, Bd : ndarray (11, 11), (11, 4)
+        ZOH model at ``dt`` (the regulator's).
+    Af, Bf : ndarray (nf, nf), (nf, 4)
+        The filter's model: ``Ad, Bd`` augmented with the constant-acceleration disturbance
+        states (``nf = 14``), or ``Ad, Bd`` themselves without them (``nf = 11``).
     nav_gain : tuple (position, heading)
         Steady-state gains of the navigation filter.
     closed_loop_poles, estimator_poles : ndarray
@@ -176,9 +210,13 @@ class LQGDesign:
     Ki: np.ndarray
     Mx: np.ndarray
     Mu: np.ndarray
+    Nx: np.ndarray
+    Nu: np.ndarray
     M: np.ndarray
     Ad: np.ndarray
     Bd: np.ndarray
+    Af: np.ndarray
+    Bf: np.ndarray
     nav_gain: tuple[float, float]
     closed_loop_poles: np.ndarray
     estimator_poles: np.ndarray
@@ -252,10 +290,8 @@ def design_lqg(params: HoverParams, weights: LQGWeights = LQGWeights(), *, dt: f
     try:
         Kall, _, _ = ct.dlqr(As, Bs, Qa, W["R"])
         cl = np.linalg.eigvals(Ad_a - Bd_a @ np.asarray(Kall))
-        E = np.zeros((NLIN, 3))
-        E[[LIN_NAMES.index(n) for n in ("u", "v", "w")], [0, 1, 2]] = 1.0
-        Gd = np.hstack([Bd, zoh(A, E, dt)[1]])
-        Lp, _, est = ct.dlqe(Ad, Gd, C, W["Wn"], np.diag(_kf_sigma(sensors) ** 2))
+        Af, Bf, Cf, Gf, Wf = _filter_model(A, Ad, Bd, C, W, dt)
+        Lp, _, est = ct.dlqe(Af, Gf, Cf, Wf, np.diag(_kf_sigma(sensors) ** 2))
     except (ValueError, np.linalg.LinAlgError, ct.ControlArgument) as exc:
         raise ConfigurationError(f"LQG design failed: {exc}") from None
     Kall = np.asarray(Kall)
@@ -264,13 +300,40 @@ def design_lqg(params: HoverParams, weights: LQGWeights = LQGWeights(), *, dt: f
     Mx, Mu = feedforward_matrices(params, g)
     if not feedforward:
         Mu = np.zeros((NU, 4))
+    if Af.shape[0] > NLIN:
+        Nx, Nu = disturbance_matrices(params, g)
+    else:
+        Nx, Nu = np.zeros((NLIN, ND)), np.zeros((NU, ND))
     q_pos = (dt * max(sensors.velocity, 1e-4)) ** 2
     q_psi = (dt * max(sensors.rate, 1e-4)) ** 2
     nav = (_nav_gain(q_pos, sensors.position**2), _nav_gain(q_psi, sensors.attitude**2))
-    return LQGDesign(K=K, Ki=Ki, Mx=Mx, Mu=Mu, M=np.linalg.solve(Ad, np.asarray(Lp)),
-                     Ad=Ad, Bd=Bd, nav_gain=nav, closed_loop_poles=np.asarray(cl),
+    return LQGDesign(K=K, Ki=Ki, Mx=Mx, Mu=Mu, Nx=Nx, Nu=Nu, M=np.linalg.solve(Af, np.asarray(Lp)),
+                     Ad=Ad, Bd=Bd, Af=Af, Bf=Bf, nav_gain=nav, closed_loop_poles=np.asarray(cl),
                      estimator_poles=np.asarray(est), dt=dt, integral=integral,
                      feedforward=feedforward)
+
+
+def _filter_model(A: np.ndarray, Ad: np.ndarray, Bd: np.ndarray, C: np.ndarray,
+                  W: dict[str, np.ndarray], dt: float):
+    """Kalman-filter model ``Af, Bf, Cf, Gf, Wf``: ZOH model, with disturbance states if any.
+
+    Process noise enters at the actuators (``Bd``) and as accelerations on ``u, v, w``
+    (``Ed``, the ZOH of unit accelerations); with a non-zero ``Wd`` three random-walk
+    disturbance accelerations ``d`` are appended, ``x+ = Ad x + Bd u + Ed d``, ``d+ = d + e``.
+    """
+    E = np.zeros((NLIN, ND))
+    E[[LIN_NAMES.index(n) for n in DISTURBANCE_LIN], range(ND)] = 1.0
+    Ed = zoh(A, E, dt)[1]
+    Gw = np.hstack([Bd, Ed])
+    if not np.any(W["Wd"]):
+        return Ad, Bd, C, Gw, W["Wn"]
+    Af = np.block([[Ad, Ed], [np.zeros((ND, NLIN)), np.eye(ND)]])
+    Bf = np.vstack([Bd, np.zeros((ND, NU))])
+    Cf = np.hstack([C, np.zeros((C.shape[0], ND))])
+    Gf = np.block([[Gw, np.zeros((NLIN, ND))],
+                   [np.zeros((ND, Gw.shape[1])), np.eye(ND)]])
+    Wf = scipy.linalg.block_diag(W["Wn"], W["Wd"])
+    return Af, Bf, Cf, Gf, Wf
 
 
 def _kf_sigma(sensors: SensorNoise) -> np.ndarray:
@@ -335,47 +398,70 @@ def check_outer_loops(design: LQGDesign, P: Any = TABLE3_P, I: Any = TABLE3_I) -
 
 
 # ------------------------------------------------------------------ compiled parts
-#: Layout of the controller block: K (4x11), Ki (4x4), Mx (11x4), Mu (4x4).
-LQR_BLOCK = NU * NLIN + NU * 4 + NLIN * 4 + NU * 4
+#: Layout of the controller block: K (4x11), Ki (4x4), Mx (11x4), Mu (4x4), Nx (11x3),
+#: Nu (4x3).
+LQR_BLOCK = NU * NLIN + NU * 4 + NLIN * 4 + NU * 4 + NLIN * ND + NU * ND
+#: Length of the estimate the controller reads: the 15 plant states, then the ND
+#: disturbance estimates (zeros without disturbance states).
+ESTIMATE_SIZE = NX + ND
 
 
 def pack_lqr(design: LQGDesign) -> np.ndarray:
     """The LQR block read by :func:`lqr_law` (inside the autopilot's parameter vector)."""
     return np.concatenate([design.K.ravel(), design.Ki.ravel(), design.Mx.ravel(),
-                           design.Mu.ravel()])
+                           design.Mu.ravel(), design.Nx.ravel(), design.Nu.ravel()])
 
 
 @njit(cache=True)
 def lqr_law(xh, r0, r1, r2, r3, cs, oz, p, o, u):
-    """``u = Mu ref - K (z_hat - Mx ref) - Ki zeta``, LQR block of ``p`` at offset ``o``.
+    """``u = Mu ref + Nu d - K (z_hat - Mx ref - Nx d) - Ki zeta``, LQR block of ``p`` at ``o``.
 
-    ``xh`` is the 15-state estimate (plant order), ``r0..r3`` the ``u, v, w, r``
-    references, ``zeta = cs[oz:oz + 4]`` the integral states.
+    ``xh`` is the estimate (:data:`ESTIMATE_SIZE`: 15 states in plant order, then the
+    disturbance estimates ``d``), ``r0..r3`` the ``u, v, w, r`` references,
+    ``zeta = cs[oz:oz + 4]`` the integral states.
     """
     oki = o + NU * NLIN
     omx = oki + NU * 4
     omu = omx + NLIN * 4
+    onx = omu + NU * 4
+    onu = onx + NLIN * ND
+    nd = ND if xh.shape[0] >= NX + ND else 0  # a 15-entry estimate has no disturbances
     for k in range(NU):
         acc = 0.0
         for j in range(4):
             acc -= p[oki + k * 4 + j] * cs[oz + j]
         acc += (p[omu + k * 4] * r0 + p[omu + k * 4 + 1] * r1 + p[omu + k * 4 + 2] * r2
                 + p[omu + k * 4 + 3] * r3)
+        for j in range(nd):
+            acc += p[onu + k * ND + j] * xh[NX + j]
         for i in range(NLIN):
             m = omx + i * 4
             target = p[m] * r0 + p[m + 1] * r1 + p[m + 2] * r2 + p[m + 3] * r3
+            for j in range(nd):
+                target += p[onx + i * ND + j] * xh[NX + j]
             acc -= p[o + k * NLIN + i] * (xh[LIN_INDEX[i]] - target)
         u[k] = acc
 
 
 def pack_estimator(design: LQGDesign) -> np.ndarray:
-    """Parameter vector of :func:`lqg_estimator_update`: ``[dt, l_pos, l_psi, Ad, Bd, M]``."""
-    return np.concatenate([[design.dt, *design.nav_gain], design.Ad.ravel(),
-                           design.Bd.ravel(), design.M.ravel()])
+    """Parameters of :func:`lqg_estimator_update`: ``[dt, l_pos, l_psi, nf, Af, Bf, M]``."""
+    nf = design.Af.shape[0]
+    return np.concatenate([[design.dt, *design.nav_gain, nf], design.Af.ravel(),
+                           design.Bf.ravel(), design.M.ravel()])
 
 
-#: Length of the estimator state: the estimate (15) and scratch space (11 + 8).
-ESTIMATOR_STATE_SIZE = NX + NLIN + NKF
+#: Layout of the estimator state: the estimate (15, plant order), the disturbance
+#: estimates (ND), then scratch space for the prediction (NF_MAX) and innovations (8).
+_OD = NX
+_OPRED = NX + ND
+_OINNOV = _OPRED + NF_MAX
+ESTIMATOR_STATE_SIZE = _OINNOV + NKF
+
+
+@njit(cache=True)
+def _filter_slot(i):
+    """Position of filter state ``i`` in the estimator state (model states in plant order)."""
+    return LIN_INDEX[i] if i < NLIN else _OD + i - NLIN
 
 
 def initial_estimator_state(xh0: np.ndarray | None = None) -> np.ndarray:
@@ -398,15 +484,16 @@ def lqg_estimator_update(t, w, y, u, pe, xh):
 
     ``w[:15]`` (plant order) is the estimate, predicted with the input ``u`` held over the
     last period and corrected with the measurement ``y``
-    (:data:`~helilab.plants.hover_flight.MEAS_NAMES`); ``w[15:]`` is scratch space (see
+    (:data:`~helilab.plants.hover_flight.MEAS_NAMES`); ``w[15:18]`` are the disturbance
+    estimates (with ``nf = 14`` filter states), the rest is scratch space (see
     :func:`initial_estimator_state`); ``xh`` receives the estimate.
     """
-    dt, lpos, lpsi = pe[0], pe[1], pe[2]
-    oa = 3
-    ob = oa + NLIN * NLIN
-    om = ob + NLIN * NU
-    oz = NX            # scratch: predicted linear states
-    oi = NX + NLIN     # scratch: innovations
+    dt, lpos, lpsi, nf = pe[0], pe[1], pe[2], int(pe[3])
+    oa = 4
+    ob = oa + nf * nf
+    om = ob + nf * NU
+    oz = _OPRED        # scratch: predicted filter states
+    oi = _OINNOV       # scratch: innovations
     R = rotation_tuple(w[7], w[6], w[8])
     dpsi = euler_rates(w[7], w[6], w[9], w[10], w[11])[2]
     # eq. (5) with the previous velocity estimate
@@ -414,23 +501,23 @@ def lqg_estimator_update(t, w, y, u, pe, xh):
     pe_ = w[1] + dt * (R[1] * w[3] + R[4] * w[4] + R[7] * w[5])
     pd = w[2] + dt * (R[2] * w[3] + R[5] * w[4] + R[8] * w[5])
     psi = w[8] + dt * dpsi
-    for i in range(NLIN):
+    for i in range(nf):
         acc = 0.0
-        for j in range(NLIN):
-            acc += pe[oa + i * NLIN + j] * w[LIN_INDEX[j]]
+        for j in range(nf):
+            acc += pe[oa + i * nf + j] * w[_filter_slot(j)]
         for j in range(NU):
             acc += pe[ob + i * NU + j] * u[j]
         w[oz + i] = acc
     for k in range(NKF):
         w[oi + k] = y[_KF_MEAS[k]] - w[oz + _KF_LIN[k]]
-    for i in range(NLIN):
+    for i in range(nf):
         acc = w[oz + i]
         for k in range(NKF):
             acc += pe[om + i * NKF + k] * w[oi + k]
-        w[LIN_INDEX[i]] = acc
+        w[_filter_slot(i)] = acc
     w[0] = pn + lpos * (y[0] - pn)
     w[1] = pe_ + lpos * (y[1] - pe_)
     w[2] = pd + lpos * (y[2] - pd)
     w[8] = _wrap(psi + lpsi * _wrap(y[8] - psi))
-    for i in range(NX):
-        xh[i] = w[i]
+    for i in range(min(xh.shape[0], NX + ND)):  # a 15-entry xh gets the estimate only
+        xh[i] = w[i]  # the estimate, then the disturbance estimates

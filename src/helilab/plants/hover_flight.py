@@ -233,18 +233,42 @@ def feedforward_matrices(params: HoverParams, g: float = G) -> tuple[np.ndarray,
     """
     A, B = combined_matrices(params, g)
     given = [LIN_NAMES.index(n) for n in ("u", "v", "w", "r")]
+    Mx, Mu = _trim_maps(A, B, -A[:, given])
+    Mx[given, np.arange(4)] = 1.0
+    return Mx, Mu
+
+
+#: Linear-model states driven by the disturbance accelerations of
+#: :func:`disturbance_matrices` (du/dt, dv/dt, dw/dt).
+DISTURBANCE_LIN = ("u", "v", "w")
+
+
+def disturbance_matrices(params: HoverParams, g: float = G) -> tuple[np.ndarray, np.ndarray]:
+    """Maps ``(Nx (11x3), Nu (4x3))`` from constant accelerations on ``du/dt, dv/dt, dw/dt``
+    to the state and input that hold the same velocities against them.
+
+    Solves ``A x + B u + E d = 0`` with ``u, v, w, r, q, p`` unchanged (``E`` the unit
+    accelerations): the offset-free LQG compensates an estimated disturbance with it.
+    """
+    A, B = combined_matrices(params, g)
+    E = np.zeros((NLIN, len(DISTURBANCE_LIN)))
+    E[[LIN_NAMES.index(n) for n in DISTURBANCE_LIN], range(E.shape[1])] = 1.0
+    return _trim_maps(A, B, -E)
+
+
+def _trim_maps(A: np.ndarray, B: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Solve the trim equations ``A x + B u = rhs`` for the attitude, flapping, gyro state and
+    inputs, with the velocities and rates fixed at 0 (columns of ``rhs``: load cases)."""
     unknown = [LIN_NAMES.index(n) for n in ("theta", "phi", "a_s", "b_s", "r_rfb")]
     rows = [i for i in range(NLIN) if LIN_NAMES[i] not in ("theta", "phi")]  # 0 = q, p
     M = np.hstack([A[np.ix_(rows, unknown)], B[rows]])
-    rhs = -A[np.ix_(rows, given)]
     if np.linalg.cond(M) > 1e12:
         raise ConfigurationError("the hover model has no unique trim for a steady velocity "
                                  "(singular trim equations); check the parameters")
-    sol = np.linalg.solve(M, rhs)
-    Mx = np.zeros((NLIN, 4))
-    Mx[given, np.arange(4)] = 1.0
-    Mx[unknown] = sol[:len(unknown)]
-    return Mx, sol[len(unknown):]
+    sol = np.linalg.solve(M, rhs[rows])
+    X = np.zeros((NLIN, rhs.shape[1]))
+    X[unknown] = sol[:len(unknown)]
+    return X, sol[len(unknown):]
 
 
 def trim(params: HoverParams, u: float = 0.0, v: float = 0.0, w: float = 0.0,

@@ -28,7 +28,9 @@ import numpy as np
 import pandas as pd
 
 from helilab.control import hover_autopilot as ap
+from helilab.control.hover_robustness import flyable_by_linear_autopilot, true_loop_poles
 from helilab.control.lqg import (
+    ESTIMATE_SIZE,
     LQGDesign,
     LQGWeights,
     check_outer_loops,
@@ -52,7 +54,7 @@ from helilab.sim.blocks import pack_saturating_gain
 from helilab.sim.simulate import Loop
 
 __all__ = ["AutopilotConfig", "Flight", "build_loop", "corner_overshoots", "flight_metrics",
-           "fly", "load_config", "min_enclosing_circle", "segment_distance"]
+           "fly", "load_config", "min_enclosing_circle", "mismatched_plant", "segment_distance"]
 
 #: Envelope of the hover model: a larger roll or pitch angle is reported as divergence.
 MAX_ATTITUDE_RAD = math.radians(60.0)
@@ -203,10 +205,20 @@ def build_loop(config: AutopilotConfig, true_params: HoverParams, design: LQGDes
                                             limits=(-lim, lim)),
         reference_params=np.zeros(1),
         actuator_params=pack_saturating_gain(-lim, lim, 1.0, n=hf.NU),
-        nu=hf.NU, ny=hf.NY, nr=0, estimate_size=hf.NX,
+        nu=hf.NU, ny=hf.NY, nr=0, estimate_size=ESTIMATE_SIZE,
         estimator_params=pack_estimator(design), estimator_state=initial_estimator_state(),
         controller_state=ap.initial_controller_state(), naux=ap.NAUX,
         state_names=hf.STATE_NAMES)
+
+
+def _streams(seed: int) -> list[np.random.Generator]:
+    """Independent generators of one flight: mismatch, sensor noise, gusts."""
+    return [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)]
+
+
+def mismatched_plant(plant: HoverParams, mismatch: float, seed: int) -> HoverParams:
+    """The true plant :func:`fly` simulates for ``plant``, ``mismatch`` and ``seed``."""
+    return hf.perturb_params(plant, mismatch, _streams(seed)[0]) if mismatch else plant
 
 
 def fly(config: AutopilotConfig | None = None, *, plant: HoverParams = raptor90,
@@ -234,29 +246,51 @@ def fly(config: AutopilotConfig | None = None, *, plant: HoverParams = raptor90,
         ends at touchdown.
     """
     config = config or AutopilotConfig()
-    rng_mis, rng_noise, rng_gust = (np.random.default_rng(s) for s in
-                                    np.random.SeedSequence(seed).spawn(3))
+    rng_mis, rng_noise, rng_gust = _streams(seed)
     true_params = hf.perturb_params(plant, mismatch, rng_mis) if mismatch else plant
     design = design_lqg(controller_model or plant, config.weights, dt=config.control_period,
                         sensors=config.sensors, integral=config.integral,
                         feedforward=config.feedforward)
     damping = check_outer_loops(design, config.gains.P, config.gains.I)
+    model = controller_model or plant
+    flyable = flyable_by_linear_autopilot(model, true_params)
+    true_abscissa = (None if config.integral else
+                     float(true_loop_poles(design, true_params, config.gains.P,
+                                           config.gains.I).real.max()))
     duration = duration or config.plan.nominal_duration() + 30.0
     wind = config.gusts.draw(rng_gust, duration) if config.gusts else None
     opts = SimOptions(dt=config.dt, control_period=config.control_period,
                       log_every=int(round(config.control_period / config.dt)))
     n_rows = int(round(duration / config.dt)) + 1
     meas = config.sensors.draw(rng_noise, n_rows) if noise else None
-    res = simulate(build_loop(config, true_params, design, wind=wind), duration,
-                   np.zeros(hf.NX), np.zeros(hf.NX), options=opts, noise=meas)
-    _check_envelope(res)
+    try:
+        res = simulate(build_loop(config, true_params, design, wind=wind), duration,
+                       np.zeros(hf.NX), np.zeros(ESTIMATE_SIZE), options=opts, noise=meas)
+        _check_envelope(res)
+    except SimulationDiverged as exc:
+        raise SimulationDiverged(exc.t, exc.state, exc.names,
+                                 reason=exc.reason + _divergence_hint(flyable, true_abscissa)
+                                 ) from None
     df = _trajectory(res, wind, config)
     df, touchdown = _truncate_at_touchdown(df)
     metrics = flight_metrics(df, config.plan, touchdown, limits=config.limits)
     metrics.update(seed=seed, mismatch=mismatch, noise=noise, generator=config.plan.generator,
                    feedforward=config.feedforward, integral=config.integral,
-                   outer_loop_damping=damping, wall_time_s=res.wall_time_s)
+                   outer_loop_damping=damping, linearly_flyable=flyable,
+                   true_loop_max_real_1_s=true_abscissa, wall_time_s=res.wall_time_s)
     return Flight(df, metrics, config, design, true_params)
+
+
+def _divergence_hint(flyable: bool, abscissa: float | None) -> str:
+    """Why a mismatched flight may have diverged, from the checks made before flying."""
+    if not flyable:
+        return ("; the true plant's steady zero product has the other sign than the "
+                "controller model's: no linear autopilot designed on that model can fly it "
+                "(docs/hover-autopilot.md)")
+    if abscissa is not None and abscissa >= 0.0:
+        return (f"; the linearised loop on the true plant is unstable (pole real part "
+                f"{abscissa:.3g} 1/s)")
+    return ""
 
 
 def _check_envelope(res) -> None:
@@ -274,6 +308,8 @@ def _trajectory(res, wind, config: AutopilotConfig) -> pd.DataFrame:
         cols[n] = res.x[:, i]
     for i, n in enumerate(hf.STATE_NAMES):
         cols[f"hat_{n}"] = res.xh[:, i]
+    for i, n in enumerate(hf.DISTURBANCE_LIN):  # zeros without disturbance states
+        cols[f"hat_d_{n}"] = res.xh[:, hf.NX + i]
     for i, n in enumerate(hf.INPUT_NAMES):
         cols[f"{n}_cmd"] = res.u_cmd[:, i]
         cols[f"{n}_sat"] = res.u_sat[:, i]
