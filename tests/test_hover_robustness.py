@@ -113,7 +113,7 @@ def test_true_loop_predicts_divergence_in_simulation():
 
 def test_true_loop_refuses_integral_action():
     d = lqg.design_lqg(raptor90, integral=True)
-    with pytest.raises(NotImplementedError):
+    with pytest.raises(ConfigurationError, match="without integral action"):
         rb.true_loop_matrix(d, raptor90)
 
 

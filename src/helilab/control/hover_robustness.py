@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from helilab.control.lqg import _KF_LIN, TABLE3_I, TABLE3_P, LQGDesign
+from helilab.errors import ConfigurationError
 from helilab.plants.hover import (
     HoverParams,
     combined_matrices,
@@ -81,10 +82,11 @@ def true_loop_matrix(design: LQGDesign, true: HoverParams, P: Any = TABLE3_P,
     integrators, the filtered-form Kalman filter of the design with the held input, and
     the law ``u = Mu ref + Nu d_hat - K (z_hat - Mx ref - Nx d_hat)``,
     ``ref = -P pos_hat + I xi``. Integral
-    action of the LQG is not modelled (raises).
+    action of the LQG is not modelled (raises :class:`ConfigurationError`).
     """
     if design.integral:
-        raise NotImplementedError("true_loop_matrix models the LQG without integral action")
+        raise ConfigurationError("the true-plant loop analysis covers the LQG without "
+                                 "integral action; design it with integral=False")
     T = design.dt
     Adt, Bdt = zoh(*combined_matrices(true), T)
     n, nf = design.Ad.shape[0], design.Af.shape[0]
