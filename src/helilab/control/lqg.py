@@ -126,8 +126,9 @@ class LQGWeights:
         RMS change per control period [m/s^2] of the filter's three constant-acceleration
         disturbance states on ``du/dt, dv/dt, dw/dt``; non-zero values make the LQG
         offset-free (a steady wind or model error is estimated as a disturbance, instead of
-        biasing the velocity estimate, and compensated by the law); all zeros (default)
-        drops the disturbance states: the paper's filter.
+        biasing the velocity estimate, and compensated by the law); a zero entry leaves
+        that axis's disturbance estimate at 0; all zeros (default) drops the disturbance
+        states: the paper's filter.
     decay_rate : float
         Prescribed degree of stability of the LQR [1/s]: the regulator is designed on
         ``Ad / rho``, ``Bd / rho`` with ``rho = exp(-decay_rate dt)``, so every closed-loop
