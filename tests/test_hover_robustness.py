@@ -14,7 +14,13 @@ from helilab.control import hover_robustness as rb
 from helilab.control import lqg
 from helilab.errors import ConfigurationError, SimulationDiverged
 from helilab.plants import hover_flight as hf
-from helilab.plants.hover import combined_matrices, horizontal_matrices, raptor90, zoh
+from helilab.plants.hover import (
+    combined_matrices,
+    horizontal_matrices,
+    raptor90,
+    vertical_matrices,
+    zoh,
+)
 from helilab.scenarios import hover as H
 
 DT = 0.02
@@ -50,8 +56,8 @@ def _closed_loop_det_ratio(design, plant):
     A = rb.true_loop_matrix(design, plant)
     Ad, Bd = zoh(*horizontal_matrices(plant), DT)
     zh = rb.rosenbrock_dc(Ad - np.eye(8), Bd, [0, 1])  # det [[I - Ad, -Bd], [C, 0]]
-    Af, Bf = zoh(*combined_matrices(plant), DT)
-    zv = rb.rosenbrock_dc(Af[8:, 8:] - np.eye(3), Bf[8:, 2:], [0, 1])
+    Av, Bv = zoh(*vertical_matrices(plant), DT)
+    zv = rb.rosenbrock_dc(Av - np.eye(3), Bv, [0, 1])
     return np.linalg.det(np.eye(A.shape[0]) - A) / (zh * zv)
 
 

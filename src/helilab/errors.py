@@ -29,6 +29,20 @@ class ConfigurationError(HelilabError, ValueError):
     """Options that cannot work together, or an option that a scenario does not accept."""
 
 
+def reject_unknown(given: Iterable[str], known: Iterable[str], what: str,
+                   where: str = "") -> None:
+    """Raise :class:`ConfigurationError` naming the keys of ``given`` not in ``known``.
+
+    ``what`` names them in the message (e.g. ``"LQG option(s)"``), ``where`` may add the
+    place (e.g. ``" in 'flight.toml'"``).
+    """
+    known = set(known)
+    bad = set(given) - known
+    if bad:
+        raise ConfigurationError(f"unknown {what} {sorted(bad)}{where}; known: "
+                                 f"{', '.join(sorted(known))}")
+
+
 class UnknownNameError(HelilabError, KeyError):
     """A registry lookup (scenario, parameter set, method) failed."""
 

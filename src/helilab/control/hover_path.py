@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from helilab.errors import ConfigurationError
+from helilab.errors import ConfigurationError, reject_unknown
 
 #: Path generators and heading modes, with their codes in the controller parameters.
 GENERATORS = {"paper": 0, "smooth": 1}
@@ -142,11 +142,7 @@ class FlightPlan:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> FlightPlan:
         """Build from a mapping with the attribute names as keys (unknown keys rejected)."""
-        known = {f.name for f in fields(cls)}
-        bad = set(d) - known
-        if bad:
-            raise ConfigurationError(f"unknown flight-plan key(s) {sorted(bad)}; known: "
-                                     f"{', '.join(sorted(known))}")
+        reject_unknown(d, (f.name for f in fields(cls)), "flight-plan key(s)")
         if "waypoints" not in d:
             raise ConfigurationError("the flight plan needs 'waypoints' "
                                      "([[north, east, altitude], ...] in m)")

@@ -32,9 +32,9 @@ from helilab.plants.hover import (
     zoh,
 )
 
-#: Outputs held by the position loops in each sub-model: ``(u, v)`` of x_hor, ``(w, r)``
-#: of x_ver (position and heading integrate them).
-_HELD = {"horizontal": [0, 1], "vertical": [0, 1]}
+#: Outputs held by the position loops, the first two states of each sub-model: ``(u, v)``
+#: of x_hor, ``(w, r)`` of x_ver (position and heading integrate them).
+_HELD = [0, 1]
 
 
 def rosenbrock_dc(A: np.ndarray, B: np.ndarray, rows: list[int]) -> float:
@@ -51,11 +51,9 @@ def rosenbrock_dc(A: np.ndarray, B: np.ndarray, rows: list[int]) -> float:
 
 def dc_zero_sign(params: HoverParams) -> tuple[int, int]:
     """Signs of :func:`rosenbrock_dc` of the horizontal and the vertical sub-model."""
-    out = []
-    for name, build in (("horizontal", horizontal_matrices), ("vertical", vertical_matrices)):
-        A, B = build(params)
-        out.append(int(np.sign(rosenbrock_dc(A, B, _HELD[name]))))
-    return out[0], out[1]
+    hor, ver = (int(np.sign(rosenbrock_dc(*build(params), _HELD)))
+                for build in (horizontal_matrices, vertical_matrices))
+    return hor, ver
 
 
 def flyable_by_linear_autopilot(model: HoverParams, true: HoverParams) -> bool:

@@ -45,7 +45,7 @@ import numpy as np
 import scipy.linalg
 from numba import njit
 
-from helilab.errors import ConfigurationError
+from helilab.errors import ConfigurationError, reject_unknown
 from helilab.plants.hover import G, HoverParams, combined_matrices, zoh
 from helilab.plants.hover_flight import (
     DISTURBANCE_LIN,
@@ -148,11 +148,7 @@ class LQGWeights:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> LQGWeights:
         """Build from a config mapping with the attribute names as keys."""
-        known = {f.name for f in fields(cls)}
-        bad = set(d) - known
-        if bad:
-            raise ConfigurationError(f"unknown LQG option(s) {sorted(bad)}; known: "
-                                     f"{', '.join(sorted(known))}")
+        reject_unknown(d, (f.name for f in fields(cls)), "LQG option(s)")
         return cls(**d)
 
     def matrices(self) -> dict[str, np.ndarray]:

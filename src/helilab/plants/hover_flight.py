@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from helilab.errors import ConfigurationError, ParameterError
+from helilab.errors import ConfigurationError, ParameterError, reject_unknown
 from helilab.plants.hover import HOR_PARAMS, VER_PARAMS, G, HoverParams, combined_matrices
 
 #: Plant state names (eq. (8) order).
@@ -357,10 +357,7 @@ class GustModel:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> GustModel:
         """Build from a config mapping (keys ``rms``, ``tau``, ``mean``, ``dt``)."""
-        bad = set(d) - {f.name for f in fields(cls)}
-        if bad:
-            raise ConfigurationError(f"unknown gust option(s) {sorted(bad)}; known: rms, tau, "
-                                     "mean, dt")
+        reject_unknown(d, (f.name for f in fields(cls)), "gust option(s)")
         kw = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
         return cls(**kw)
 

@@ -38,7 +38,7 @@ from helilab.control.lqg import (
     initial_estimator_state,
     pack_estimator,
 )
-from helilab.errors import ConfigurationError, SimulationDiverged
+from helilab.errors import ConfigurationError, SimulationDiverged, reject_unknown
 from helilab.plants import hover_flight as hf
 from helilab.plants.hover import HoverParams, load_params, raptor90
 from helilab.scenarios import Scenario, ScenarioResult, register
@@ -129,10 +129,7 @@ def load_config(path: str | Path, base: AutopilotConfig | None = None) -> Autopi
     unknown ones raise :class:`ConfigurationError`.
     """
     data = ap.read_config(path)
-    bad = set(data) - _SECTIONS
-    if bad:
-        raise ConfigurationError(f"unknown table(s) {sorted(bad)} in {str(path)!r}; known: "
-                                 f"{', '.join(sorted(_SECTIONS))}")
+    reject_unknown(data, _SECTIONS, "table(s)", f" in {str(path)!r}")
     for name, table in data.items():
         if not isinstance(table, dict):
             raise ConfigurationError(f"[{name}] in {str(path)!r} must be a table of settings")
@@ -149,21 +146,14 @@ def load_config(path: str | Path, base: AutopilotConfig | None = None) -> Autopi
     if "gusts" in data:
         ch["gusts"] = hf.GustModel.from_dict(data["gusts"])
     if "autopilot" in data:
-        extra = set(data["autopilot"]) - _AUTOPILOT_KEYS
-        if extra:
-            raise ConfigurationError(f"unknown autopilot key(s) {sorted(extra)}; known: "
-                                     f"{', '.join(sorted(_AUTOPILOT_KEYS))}")
+        reject_unknown(data["autopilot"], _AUTOPILOT_KEYS, "autopilot key(s)")
         ch.update({k: tuple(v) if isinstance(v, list) else v
                    for k, v in data["autopilot"].items()})
     return dataclasses.replace(cfg, **ch)
 
 
 def _dataclass_from(cls, d: dict[str, Any], what: str):
-    known = {f.name for f in dataclasses.fields(cls)}
-    bad = set(d) - known
-    if bad:
-        raise ConfigurationError(f"unknown {what} key(s) {sorted(bad)}; known: "
-                                 f"{', '.join(sorted(known))}")
+    reject_unknown(d, (f.name for f in dataclasses.fields(cls)), f"{what} key(s)")
     return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
 
 
