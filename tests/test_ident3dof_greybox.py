@@ -166,7 +166,8 @@ def test_identifiability_names_a_product_symmetry():
     assert abs(d["x"]) == pytest.approx(2**-0.5, abs=1e-6)
 
 
-def test_priors_fix_a_flat_direction():
+def _flat_direction_replay():
+    """A replay whose parameters x, y enter only as the product x * y (one flat direction)."""
     t, u, x = shared_sim_data(duration=8.0)
     base = TRUE.to_array()
 
@@ -177,12 +178,16 @@ def test_priors_fix_a_flat_direction():
 
     mdl = gb.Model(rhs=control_model().rhs, names=("x", "y"), pack=pack, nx=6,
                    outputs=(0, 1, 2))
-    rp = gb.Replay(mdl, gb.Batch.from_records(gb.records_from_series("s", t, u, x[:, :3], x, 1),
-                                              h=DT))
+    return gb.Replay(mdl, gb.Batch.from_records(
+        gb.records_from_series("s", t, u, x[:, :3], x, 1), h=DT))
+
+
+def test_priors_fix_a_flat_direction():
+    rp = _flat_direction_replay()
     res = gb.fit_local(rp, np.array([1.5, 3.0]), ("x", "y"), np.array([0.1, 0.1]),
                        np.array([10.0, 10.0]), priors={"x": gb.Prior(2.0, 0.01)})
     assert res.values()["x"] == pytest.approx(2.0, abs=1e-6)
-    assert res.values()["y"] == pytest.approx(base[8] / 2.0, rel=1e-6)
+    assert res.values()["y"] == pytest.approx(TRUE.to_array()[8] / 2.0, rel=1e-6)
 
 
 def test_global_stage_reaches_the_basin():
@@ -218,18 +223,7 @@ def test_common_hold_factor():
 
 
 def test_undetermined_parameters_are_warned_about():
-    t, u, x = shared_sim_data(duration=8.0)
-    base = TRUE.to_array()
-
-    def pack(th):
-        p = base.copy()
-        p[8] = th[0] * th[1]
-        return p
-
-    mdl = gb.Model(rhs=control_model().rhs, names=("x", "y"), pack=pack, nx=6,
-                   outputs=(0, 1, 2))
-    rp = gb.Replay(mdl, gb.Batch.from_records(gb.records_from_series("s", t, u, x[:, :3], x, 1),
-                                              h=DT))
+    rp = _flat_direction_replay()
     res = gb.fit_local(rp, np.array([1.5, 3.0]), ("x", "y"), np.array([0.1, 0.1]),
                        np.array([10.0, 10.0]))
     assert res.std_errors == {"x": None, "y": None}
