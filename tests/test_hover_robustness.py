@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
@@ -219,3 +220,38 @@ def test_bad_disturbance_noise_is_refused():
     for bad in ((-0.1, 0.0, 0.0), (0.1, 0.1), ("x", 0, 0)):
         with pytest.raises(ConfigurationError, match="disturbance_noise"):
             lqg.LQGWeights(disturbance_noise=bad).matrices()
+
+
+def test_fly_accepts_a_ready_design():
+    """The design argument replaces the internal design: the same design gives the same
+    flight, another gain another flight, a wrong sample time is refused."""
+    d = lqg.design_lqg(raptor90)
+    a = H.fly(mismatch=0.1, seed=5).metrics
+    b = H.fly(mismatch=0.1, seed=5, design=d).metrics
+    assert a["cross_track_rms_m"] == b["cross_track_rms_m"]
+    K = d.K.copy()
+    K[:2, :8] *= 1.1
+    c = H.fly(mismatch=0.1, seed=5, design=dataclasses.replace(d, K=K)).metrics
+    assert c["cross_track_rms_m"] != a["cross_track_rms_m"]
+    with pytest.raises(ConfigurationError, match="control period"):
+        H.fly(design=lqg.design_lqg(raptor90, dt=0.01))
+
+
+def test_gain_search_example_runs_and_saves_its_best_point(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "hover_gain_search.py"
+    spec = importlib.util.spec_from_file_location("hover_gain_search_example", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    result = module.main(["--out", str(tmp_path)])  # quick mode: 1 generation, 2 seeds
+    assert set(result) == {f"{n}, {g} generator" for n in ("designed", "searched")
+                           for g in ("paper", "smooth")}
+    best = json.loads((tmp_path / "best.json").read_text())
+    assert len(best["x"]) == 18 and best["generation"] == 0
+    # the stored docs point loads and reproduces its design
+    stored = json.loads((path.parents[1] / "docs" / "results" /
+                         "hover_gain_search.json").read_text())
+    d = module.candidate_design(np.array(stored["x"]))
+    np.testing.assert_allclose(d.K[:2, :8], stored["K_horizontal"], atol=1e-6)

@@ -213,7 +213,8 @@ def mismatched_plant(plant: HoverParams, mismatch: float, seed: int) -> HoverPar
 
 def fly(config: AutopilotConfig | None = None, *, plant: HoverParams = raptor90,
         controller_model: HoverParams | None = None, mismatch: float = 0.0, seed: int = 0,
-        noise: bool = True, duration: float | None = None) -> Flight:
+        noise: bool = True, duration: float | None = None,
+        design: LQGDesign | None = None) -> Flight:
     """Simulate take-off, polyline, hover and landing.
 
     Parameters
@@ -234,17 +235,25 @@ def fly(config: AutopilotConfig | None = None, *, plant: HoverParams = raptor90,
     duration : float, optional
         Upper bound of the simulated time [s] (default: planned mission + margin); the log
         ends at touchdown.
+    design : LQGDesign, optional
+        A ready inner loop for the controller model (e.g. with a searched gain, see
+        examples/hover_gain_search.py); default: :func:`design_lqg` with the config's
+        weights and options. Its ``dt`` must be the control period.
     """
     config = config or AutopilotConfig()
     rng_mis, rng_noise, rng_gust = _streams(seed)
     true_params = hf.perturb_params(plant, mismatch, rng_mis) if mismatch else plant
-    design = design_lqg(controller_model or plant, config.weights, dt=config.control_period,
-                        sensors=config.sensors, integral=config.integral,
-                        feedforward=config.feedforward)
+    if design is None:
+        design = design_lqg(controller_model or plant, config.weights,
+                            dt=config.control_period, sensors=config.sensors,
+                            integral=config.integral, feedforward=config.feedforward)
+    elif not math.isclose(design.dt, config.control_period):
+        raise ConfigurationError(f"the design's sample time {design.dt} s is not the control "
+                                 f"period {config.control_period} s")
     damping = check_outer_loops(design, config.gains.P, config.gains.I)
     model = controller_model or plant
     flyable = flyable_by_linear_autopilot(model, true_params)
-    true_abscissa = (None if config.integral else
+    true_abscissa = (None if design.integral else
                      float(true_loop_poles(design, true_params, config.gains.P,
                                            config.gains.I).real.max()))
     duration = duration or config.plan.nominal_duration() + 30.0
@@ -265,7 +274,7 @@ def fly(config: AutopilotConfig | None = None, *, plant: HoverParams = raptor90,
     df, touchdown = _truncate_at_touchdown(df)
     metrics = flight_metrics(df, config.plan, touchdown, limits=config.limits)
     metrics.update(seed=seed, mismatch=mismatch, noise=noise, generator=config.plan.generator,
-                   feedforward=config.feedforward, integral=config.integral,
+                   feedforward=design.feedforward, integral=design.integral,
                    outer_loop_damping=damping, linearly_flyable=flyable,
                    true_loop_max_real_1_s=true_abscissa, wall_time_s=res.wall_time_s)
     return Flight(df, metrics, config, design, true_params)
