@@ -4,8 +4,9 @@ Flies the default mission (take-off, polyline B..G at 2 m/s, 20 s hover, landing
 LQG + PI autopilot on the Table 2 model, writes the scenario artefacts of one flight, and
 prints the side-by-side comparison of docs/hover-autopilot.md: the paper path generator
 (with and without this version's waypoint rules), with feed-forward, with feed-forward and
-integral action, and the smooth path generator, each over many seeds with sensor noise and
-10 % parameter mismatch.
+integral action, the smooth path generator, the offset-free LQG and the rate-noise Kalman
+filter (``hover-polyline-robust``), each over many seeds with sensor noise and 10 % parameter
+mismatch.
 
 Usage: ``python examples/hover_autopilot.py [--seeds N] [--first K] [--out DIR]`` (default
 3 seeds; the docs table used 100). Figures are written to files (no window opens).
@@ -41,6 +42,10 @@ VARIANTS = {
         {}, {"weights": LQGWeights(disturbance_noise=(0.03, 0.03, 0.03))}),
     "smooth generator, offset-free LQG": (
         {"generator": "smooth"}, {"weights": LQGWeights(disturbance_noise=(0.03, 0.03, 0.03))}),
+    "paper generator, rate-noise filter": (
+        {}, {"weights": LQGWeights(rate_noise=H.ROBUST_RATE_NOISE)}),
+    "smooth generator, rate-noise filter (hover-polyline-robust)": (
+        {"generator": "smooth"}, {"weights": LQGWeights(rate_noise=H.ROBUST_RATE_NOISE)}),
 }
 COLUMNS = ("hover_circle_diameter_m", "cross_track_rms_m", "corner_overshoot_m",
            "touchdown_speed_m_s", "saturation_fraction")

@@ -57,7 +57,8 @@ def test_plant_files_from_identification_and_table2_are_accepted(tmp_path, layou
 def test_variants_are_registered_and_shown():
     res = runner.invoke(app, ["scenarios"])
     assert res.exit_code == 0
-    for name in ("hover-polyline", "hover-polyline-smooth", "hover-polyline-ff"):
+    for name in ("hover-polyline", "hover-polyline-smooth", "hover-polyline-ff",
+                 "hover-polyline-robust"):
         assert name in res.output
     assert H.AutopilotConfig().plan.generator == "paper"
 
@@ -201,3 +202,26 @@ def test_unflyable_draw_and_offset_free_config_through_the_cli(tmp_path):
     cfg.write_text("[lqg]\ndisturbance_noise = [-1, 0, 0]\n")
     proc = _run(["run", "hover-polyline", "--out", str(tmp_path / "c"), "--config", str(cfg)])
     assert proc.returncode == 2 and "disturbance_noise" in proc.stderr
+
+
+def test_robust_scenario_keeps_its_filter_over_the_config_file(tmp_path):
+    """`hover-polyline-robust`: smooth generator and rate noise win, the file's plan stays."""
+    (tmp_path / "c.toml").write_text(
+        "[plan]\ngenerator = 'paper'\nwaypoints = [[0, 0, 8], [12, 0, 8]]\nhover_time = 3.0\n"
+        "[lqg]\nrate_noise = [0.0, 0.0, 0.0]\n")
+    res = runner.invoke(app, ["run", "hover-polyline-robust", "--config",
+                              str(tmp_path / "c.toml"), "--out", str(tmp_path / "o"),
+                              "--json", "--no-figures", "--mismatch", "0.1", "--seed", "3"])
+    assert res.exit_code == 0, res.output
+    m = json.loads(res.stdout)
+    assert m["generator"] == "smooth" and m["kalman_rate_noise"] == list(H.ROBUST_RATE_NOISE)
+    assert m["descent_start_s"] - m["hover_start_s"] == pytest.approx(3.0, abs=0.05)
+    assert m["landed"] and m["safe_touchdown"]
+
+
+def test_bad_rate_noise_in_a_config_file_exits_with_code_2(tmp_path):
+    (tmp_path / "c.toml").write_text("[lqg]\nrate_noise = [1.0, -1.0, 0.0]\n")
+    proc = _run(["run", "hover-polyline", "--config", str(tmp_path / "c.toml"),
+                 "--out", str(tmp_path / "o"), "--no-figures"])
+    assert proc.returncode == 2 and "rate_noise" in proc.stderr
+    assert not (tmp_path / "o" / "metrics.json").exists()

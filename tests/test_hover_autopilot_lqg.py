@@ -48,16 +48,19 @@ def test_zero_decay_rate_is_the_plain_lqr():
     assert -1.9 < slow < -1.7  # plain LQR: the mirror image of the RHP zero near +1.8
 
 
-def test_kalman_gain_is_the_filtered_steady_state_gain(design):
-    W = lqg.LQGWeights().matrices()
+@pytest.mark.parametrize("rate_noise", [(0.0, 0.0, 0.0), (1.0, 0.5, 2.0)])
+def test_kalman_gain_is_the_filtered_steady_state_gain(rate_noise):
+    """Process noise at the actuators, on du/dt, dv/dt, dw/dt and on dq/dt, dp/dt, dr/dt."""
+    design = lqg.design_lqg(raptor90, lqg.LQGWeights(rate_noise=rate_noise))
     A, B = combined_matrices(raptor90)
     Ad, Bd = zoh(A, B, DT)
-    E = np.zeros((hf.NLIN, 3))
-    E[[0, 1, 8], [0, 1, 2]] = 1.0
+    E = np.zeros((hf.NLIN, 6))
+    E[[0, 1, 8, 4, 5, 9], range(6)] = 1.0  # u, v, w, q, p, r rows of [u v th ph q p as bs w r]
     G = np.hstack([Bd, zoh(A, E, DT)[1]])
+    Wn = np.diag(np.r_[[0.006] * 4, [0.13] * 3, rate_noise] ** 2)
     C = np.eye(hf.NLIN)[[hf.LIN_NAMES.index(n) for n in lqg.KF_OUTPUTS]]
     Rn = np.diag(np.maximum(hf.SensorNoise().sigma()[[3, 4, 6, 7, 10, 9, 5, 11]], 1e-4) ** 2)
-    P = scipy.linalg.solve_discrete_are(Ad.T, C.T, G @ W["Wn"] @ G.T, Rn)  # a-priori
+    P = scipy.linalg.solve_discrete_are(Ad.T, C.T, G @ Wn @ G.T, Rn)  # a-priori
     M = P @ C.T @ np.linalg.inv(C @ P @ C.T + Rn)
     np.testing.assert_allclose(design.M, M, rtol=1e-5, atol=1e-9)
     assert np.abs(np.linalg.eigvals(Ad - Ad @ M @ C)).max() < 1.0
@@ -78,6 +81,9 @@ def test_navigation_gain_matches_dlqe():
     ({"r": [1.0, np.nan, 1.0, 1.0]}, "finite"),
     ({"decay_rate": -0.1}, "decay_rate"),
     ({"decay_rate": float("inf")}, "decay_rate"),
+    ({"rate_noise": (1.0, -1.0, 0.0)}, "rate_noise"),
+    ({"rate_noise": (1.0, 1.0)}, "rate_noise"),
+    ({"rate_noise": ("x", 0, 0)}, "rate_noise"),
 ])
 def test_bad_weights_are_rejected(kw, match):
     with pytest.raises(ConfigurationError, match=match):

@@ -216,6 +216,31 @@ def test_offset_free_lqg_holds_the_track_in_a_steady_wind():
     assert free.metrics["hover_circle_diameter_m"] < 0.6 * plain.metrics["hover_circle_diameter_m"]
 
 
+def test_rate_noise_keeps_the_attitude_estimate_on_the_sensor():
+    """Seed 42 (10 % mismatch): the paper's filter, whose moment equations carry no process
+    noise, explains the mismatched force balance with a wrong pitch, ~0.08 rad (five times
+    the attitude sensor's 0.017 rad RMS) from the truth; with ``rate_noise`` it stays on it."""
+    cfg = H.AutopilotConfig(plan=H.ap.default_flight_plan(generator="smooth"))
+    err = {}
+    for rn in ((0.0, 0.0, 0.0), H.ROBUST_RATE_NOISE):
+        c = dataclasses.replace(cfg, weights=lqg.LQGWeights(rate_noise=rn))
+        df = H.fly(c, mismatch=0.1, seed=42, duration=40.0).trajectory
+        fwd = df[(df["mode"] == H.ap.POLYLINE) & (df["t"] > 25.0)]
+        err[rn[0]] = float(np.abs(fwd["hat_theta"] - fwd["theta"]).mean())
+    assert err[0.0] > 3 * hf.SensorNoise().attitude
+    assert err[1.0] < 0.5 * hf.SensorNoise().attitude
+
+
+def test_robust_scenario_flies_the_smooth_generator_with_rate_noise(tmp_path):
+    from helilab import scenarios
+    res = scenarios.run("hover-polyline-robust", mismatch=0.1, seed=42)
+    m = res.metrics
+    assert m["generator"] == "smooth" and m["kalman_rate_noise"] == list(H.ROBUST_RATE_NOISE)
+    # hover-polyline-smooth flies this plant with a 1.04 m cross-track RMS
+    assert m["landed"] and m["safe_touchdown"] and m["cross_track_rms_m"] < 1.0
+    assert m["hover_circle_diameter_m"] <= 1.2
+
+
 def test_bad_disturbance_noise_is_refused():
     for bad in ((-0.1, 0.0, 0.0), (0.1, 0.1), ("x", 0, 0)):
         with pytest.raises(ConfigurationError, match="disturbance_noise"):

@@ -12,7 +12,9 @@ control rate:
   :func:`helilab.plants.hover_flight.feedforward_matrices` (both are the paper's future
   work);
 * Kalman filter: ``python-control dlqe`` for the same model, measuring ``u, v, theta,
-  phi, q, p, w, r`` and estimating the unmeasured ``a_s, b_s, r_rfb``; it runs in the
+  phi, q, p, w, r`` and estimating the unmeasured ``a_s, b_s, r_rfb`` (process noise at
+  the actuators, on ``du/dt, dv/dt, dw/dt`` and, with ``rate_noise``, on the angular
+  accelerations); it runs in the
   filtered ("current estimator") form, ``M = Ad^-1 L``, so every estimate uses the newest
   measurement;
 * optionally (``disturbance_noise > 0``, ours) offset-free: the filter also estimates
@@ -72,6 +74,8 @@ REF_NAMES = ("u", "v", "w", "r")
 _REF_LIN = [LIN_NAMES.index(n) for n in REF_NAMES]
 #: Disturbance states of the Kalman filter: constant accelerations on du/dt, dv/dt, dw/dt.
 ND = len(DISTURBANCE_LIN)
+#: States whose derivatives carry the ``rate_noise`` process noise (angular accelerations).
+RATE_NOISE_LIN = ("q", "p", "r")
 #: Largest number of filter states (11 model states + ND disturbances).
 NF_MAX = NLIN + ND
 
@@ -122,6 +126,11 @@ class LQGWeights:
         Kalman process noise RMS at the actuators (normalised units).
     accel_noise : sequence of 3
         Kalman process noise RMS on ``du/dt, dv/dt, dw/dt`` [m/s^2] (gusts, model error).
+    rate_noise : sequence of 3
+        Kalman process noise RMS on the angular accelerations ``dq/dt, dp/dt, dr/dt``
+        [rad/s^2] (ours; 0, the default, trusts the model's moment equations: under model
+        error the attitude estimate can then drift far from the accurate attitude
+        measurement, see docs/hover-autopilot.md).
     disturbance_noise : sequence of 3
         RMS change per control period [m/s^2] of the filter's three constant-acceleration
         disturbance states on ``du/dt, dv/dt, dw/dt``; non-zero values make the LQG
@@ -142,6 +151,7 @@ class LQGWeights:
     q_int: Any = (2.0, 0.5, 10.0, 1.0)
     input_noise: Any = (0.006, 0.006, 0.006, 0.006)
     accel_noise: Any = (0.13, 0.13, 0.13)
+    rate_noise: Any = (0.0, 0.0, 0.0)
     disturbance_noise: Any = (0.0, 0.0, 0.0)
     decay_rate: float = 0.38
 
@@ -152,11 +162,20 @@ class LQGWeights:
         return cls(**d)
 
     def matrices(self) -> dict[str, np.ndarray]:
-        """Validated ``Q (11x11), R (4x4), Qi (4x4), Wn (7x7), Wd (3x3)`` (raises on bad ones)."""
-        noise = np.concatenate([np.ravel(self.input_noise), np.ravel(self.accel_noise)])
-        if noise.size != 7 or not np.all(np.isfinite(noise)) or np.any(noise < 0):
-            raise ConfigurationError("input_noise (4) and accel_noise (3) must be finite RMS "
-                                     f">= 0, got {self.input_noise}, {self.accel_noise}")
+        """Validated ``Q (11x11), R (4x4), Qi (4x4), Wn (10x10), Wd (3x3)`` (raises on bad ones).
+
+        ``Wn`` is the process noise at the actuators, on ``du/dt, dv/dt, dw/dt`` and on
+        ``dq/dt, dp/dt, dr/dt``.
+        """
+        try:
+            noise = np.concatenate([np.ravel(np.asarray(v, dtype=float)) for v in
+                                    (self.input_noise, self.accel_noise, self.rate_noise)])
+        except (TypeError, ValueError):
+            noise = np.array([np.nan])
+        if noise.size != 10 or not np.all(np.isfinite(noise)) or np.any(noise < 0):
+            raise ConfigurationError("input_noise (4), accel_noise (3) and rate_noise (3) must "
+                                     f"be finite RMS >= 0, got {self.input_noise}, "
+                                     f"{self.accel_noise}, {self.rate_noise}")
         try:
             dist = np.ravel(np.asarray(self.disturbance_noise, dtype=float))
         except (TypeError, ValueError):
@@ -314,14 +333,17 @@ def _filter_model(A: np.ndarray, Ad: np.ndarray, Bd: np.ndarray, C: np.ndarray,
                   W: dict[str, np.ndarray], dt: float):
     """Kalman-filter model ``Af, Bf, Cf, Gf, Wf``: ZOH model, with disturbance states if any.
 
-    Process noise enters at the actuators (``Bd``) and as accelerations on ``u, v, w``
-    (``Ed``, the ZOH of unit accelerations); with a non-zero ``Wd`` three random-walk
-    disturbance accelerations ``d`` are appended, ``x+ = Ad x + Bd u + Ed d``, ``d+ = d + e``.
+    Process noise enters at the actuators (``Bd``), as accelerations on ``u, v, w`` and as
+    angular accelerations on ``q, p, r`` (``Ew``, the ZOH of unit accelerations); with a
+    non-zero ``Wd`` three random-walk disturbance accelerations ``d`` are appended,
+    ``x+ = Ad x + Bd u + Ed d``, ``d+ = d + e`` (``Ed``: the ``u, v, w`` columns of ``Ew``).
     """
-    E = np.zeros((NLIN, ND))
-    E[[LIN_NAMES.index(n) for n in DISTURBANCE_LIN], range(ND)] = 1.0
-    Ed = zoh(A, E, dt)[1]
-    Gw = np.hstack([Bd, Ed])
+    rows = [LIN_NAMES.index(n) for n in (*DISTURBANCE_LIN, *RATE_NOISE_LIN)]
+    E = np.zeros((NLIN, len(rows)))
+    E[rows, range(len(rows))] = 1.0
+    Ew = zoh(A, E, dt)[1]
+    Ed = Ew[:, :ND]
+    Gw = np.hstack([Bd, Ew])
     if not np.any(W["Wd"]):
         return Ad, Bd, C, Gw, W["Wn"]
     Af = np.block([[Ad, Ed], [np.zeros((ND, NLIN)), np.eye(ND)]])

@@ -10,8 +10,9 @@ Python API: :class:`AutopilotConfig`, :func:`load_config`, :func:`fly` (returns 
 :func:`corner_overshoots`, :func:`segment_distance`) live in
 :mod:`helilab.scenarios.hover_metrics` and the figures in
 :mod:`helilab.scenarios.hover_figures`. The scenarios ``hover-polyline`` (paper path
-generator and LQG), ``hover-polyline-smooth`` (smooth path generator) and
-``hover-polyline-ff`` (LQG with feed-forward) take ``--plant``, ``--controller-model``,
+generator and LQG), ``hover-polyline-smooth`` (smooth path generator),
+``hover-polyline-ff`` (LQG with feed-forward) and ``hover-polyline-robust`` (smooth
+generator, Kalman filter with ``rate_noise``) take ``--plant``, ``--controller-model``,
 ``--mismatch``, ``--seed``, ``--noise/--no-noise``, ``--duration`` and ``--config`` (a
 TOML/JSON autopilot file, :func:`load_config`).
 """
@@ -275,6 +276,7 @@ def fly(config: AutopilotConfig | None = None, *, plant: HoverParams = raptor90,
     metrics = flight_metrics(df, config.plan, touchdown, limits=config.limits)
     metrics.update(seed=seed, mismatch=mismatch, noise=noise, generator=config.plan.generator,
                    feedforward=design.feedforward, integral=design.integral,
+                   kalman_rate_noise=[float(v) for v in np.ravel(config.weights.rate_noise)],
                    outer_loop_damping=damping, linearly_flyable=flyable,
                    true_loop_max_real_1_s=true_abscissa, wall_time_s=res.wall_time_s)
     return Flight(df, metrics, config, design, true_params)
@@ -343,6 +345,8 @@ def _truncate_at_touchdown(df: pd.DataFrame) -> tuple[pd.DataFrame, dict[str, fl
 
 
 # --------------------------------------------------------------------- scenarios
+#: Kalman process noise on the angular accelerations of ``hover-polyline-robust`` [rad/s^2].
+ROBUST_RATE_NOISE = (1.0, 1.0, 1.0)
 _OPTIONS = frozenset({"plant", "controller_model", "seed", "mismatch", "noise", "config"})
 
 
@@ -357,8 +361,11 @@ def _scenario(name: str, description: str, **overrides: Any) -> Scenario:
         if "generator" in overrides:
             cfg = dataclasses.replace(cfg, plan=ap.FlightPlan.from_dict(
                 {**cfg.plan.to_dict(), "generator": overrides["generator"]}))
+        if "rate_noise" in overrides:
+            cfg = dataclasses.replace(cfg, weights=dataclasses.replace(
+                cfg.weights, rate_noise=overrides["rate_noise"]))
         cfg = dataclasses.replace(cfg, **{k: v for k, v in overrides.items()
-                                          if k != "generator"})
+                                          if k not in ("generator", "rate_noise")})
         p = load_params(plant) if plant is not None else raptor90
         cm = load_params(controller_model) if controller_model is not None else None
         flight = fly(cfg, plant=p, controller_model=cm, mismatch=mismatch or 0.0,
@@ -380,3 +387,6 @@ _scenario("hover-polyline-smooth", "hover-polyline with the smooth (acceleration
           "generator", generator="smooth")
 _scenario("hover-polyline-ff", "hover-polyline with trim feed-forward in the LQG",
           feedforward=True)
+_scenario("hover-polyline-robust", "hover-polyline with the smooth path generator and a Kalman "
+          "filter that also trusts the attitude and rate sensors (rate_noise): the most "
+          "robust to model error", generator="smooth", rate_noise=ROBUST_RATE_NOISE)
