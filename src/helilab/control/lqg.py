@@ -108,6 +108,17 @@ def check_weight(value: Any, n: int, name: str, *, definite: bool) -> np.ndarray
     return a
 
 
+def _rms_vector(value: Any, n: int, name: str) -> np.ndarray:
+    """``n`` finite noise RMS values >= 0, or a :class:`ConfigurationError` naming ``name``."""
+    try:
+        v = np.ravel(np.asarray(value, dtype=float))
+    except (TypeError, ValueError):
+        v = np.array([np.nan])
+    if v.size != n or not np.all(np.isfinite(v)) or np.any(v < 0):
+        raise ConfigurationError(f"{name} must be {n} finite RMS >= 0, got {value!r}")
+    return v
+
+
 @dataclass(frozen=True)
 class LQGWeights:
     """LQR weights and Kalman-filter noise levels (defaults are our tuning, see docs).
@@ -167,22 +178,10 @@ class LQGWeights:
         ``Wn`` is the process noise at the actuators, on ``du/dt, dv/dt, dw/dt`` and on
         ``dq/dt, dp/dt, dr/dt``.
         """
-        try:
-            noise = np.concatenate([np.ravel(np.asarray(v, dtype=float)) for v in
-                                    (self.input_noise, self.accel_noise, self.rate_noise)])
-        except (TypeError, ValueError):
-            noise = np.array([np.nan])
-        if noise.size != 10 or not np.all(np.isfinite(noise)) or np.any(noise < 0):
-            raise ConfigurationError("input_noise (4), accel_noise (3) and rate_noise (3) must "
-                                     f"be finite RMS >= 0, got {self.input_noise}, "
-                                     f"{self.accel_noise}, {self.rate_noise}")
-        try:
-            dist = np.ravel(np.asarray(self.disturbance_noise, dtype=float))
-        except (TypeError, ValueError):
-            dist = np.array([np.nan])
-        if dist.size != ND or not np.all(np.isfinite(dist)) or np.any(dist < 0):
-            raise ConfigurationError(f"disturbance_noise must be {ND} finite RMS >= 0, got "
-                                     f"{self.disturbance_noise}")
+        noise = np.concatenate([_rms_vector(self.input_noise, NU, "input_noise"),
+                                _rms_vector(self.accel_noise, 3, "accel_noise"),
+                                _rms_vector(self.rate_noise, 3, "rate_noise")])
+        dist = _rms_vector(self.disturbance_noise, ND, "disturbance_noise")
         a = self.decay_rate
         if isinstance(a, bool) or not (isinstance(a, int | float) and math.isfinite(a)
                                        and 0.0 <= a <= 20.0):
